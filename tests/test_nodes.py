@@ -322,6 +322,31 @@ def test_the_realtime_watchdog_cuts_the_torque_without_fresh_commands(graph):
     assert not ticking.is_alive()
 
 
+def test_after_a_stall_the_realtime_plant_catches_up_with_wall_time(graph):
+    import threading
+    import time
+
+    plant = graph.add(PlantNode(context=graph.context, parameter_overrides=[
+        Parameter("mode", value="realtime"), Parameter("initial_state", value="explicit"),
+        Parameter("duration", value=5.0)]), serve_hot_path=False)
+    ticking = threading.Thread(target=plant.hot_path.spin, daemon=True)
+    ticking.start()
+    test = graph.node("tester")
+    assert _call(graph, test, "/exo_plant/start").success
+    assert graph.spin_until(lambda: plant.sim.k > 50, timeout=2.0)
+    with plant.lock:  # the plant's thread cannot tick for 200 ms
+        time.sleep(0.2)
+        stalled_at = plant.sim.k
+    assert graph.spin_until(lambda: plant.sim.k > stalled_at + 150, timeout=1.0)
+    with plant.lock:
+        behind = plant._schedule.due(time.perf_counter()) - plant.sim.k
+    # a timer that skips missed periods would leave it about 200 samples behind for good
+    assert behind < 20
+    graph.context.try_shutdown()
+    ticking.join(timeout=2.0)
+    assert plant.timing.summary("realtime", 0.001)["catch_up_ticks"] >= 150
+
+
 def test_lockstep_ends_with_a_clear_error_when_no_command_comes(graph):
     from exo_common.ros import StopNode
 

@@ -16,10 +16,13 @@ sample's time and waits for ``~/resume``: the orchestrator changes parameters
 there, so a change lands exactly on that sample.
 
 ``realtime``: a 1 kHz wall-clock timer integrates with the latest command held
-and publishes; the node measures tick gaps, state-to-command latency, commands
-that came after their tick and ticks that had no fresh command. A watchdog cuts
-the torque to zero from the first tick after ``command_timeout`` without a fresh
-command (safe torque off), and counts those ticks.
+and publishes. Sample k is due k dt after the first tick on the monotonic clock:
+a wake-up that comes after a missed period integrates and publishes every sample
+that is due, so sample time stays locked to wall time. The node measures tick
+gaps, lateness, state-to-command latency, commands that came after their tick
+and ticks that had no fresh command. A watchdog cuts the torque to zero from the
+first tick after ``command_timeout`` without a fresh command (safe torque off),
+and counts those ticks.
 
 Commands that are malformed, for unknown joints, of the wrong size, non-finite
 or stamped before the newest one are refused, counted and never applied; the
@@ -70,7 +73,7 @@ from exo_trajectory.messages import ReferenceReader
 
 from .params import PLANT_NODE_PARAM_SPECS
 from .simulator import JOINTS, PlantConfig, PlantSimulator
-from .timing import TimingStats
+from .timing import TickSchedule, TimingStats
 
 
 class PlantNode(Node):
@@ -124,6 +127,7 @@ class PlantNode(Node):
         self._waiting_since = 0.0
         self._latest_command = (-1, 0.0, 0.0)  # (sample index, hip, knee)
         self._timer = None
+        self._schedule: TickSchedule | None = None
 
     def _on_parameter(self, name: str, value) -> None:
         if name == "lockstep.command_timeout":
@@ -169,7 +173,6 @@ class PlantNode(Node):
             self.running = True
             self._publish_state()
             if self.mode == "realtime":
-                self._last_command_time = time.perf_counter()
                 self._timer = self.hot_path.timer(self.config.dt, self._tick)
             else:
                 self._timer = self.create_timer(min(self.resend_period, 0.05), self._watch)
@@ -272,17 +275,22 @@ class PlantNode(Node):
             self._waiting_since = waiting
 
     def _tick(self) -> None:
-        """Realtime: integrate with the latest command held, then publish."""
+        """Realtime: integrate every sample that is due, the latest command held, and publish."""
         with self.lock:
-            self._realtime_step()
+            now = time.perf_counter()
+            if self._schedule is None:
+                # the schedule starts at the first tick: the wait loop may take up the new
+                # timer a moment after ~/start
+                self._schedule = TickSchedule(now - self.config.dt, self.config.dt)
+                self._last_command_time = now
+            due = self._schedule.due(now)
+            while self.running and self.sim.k < due:
+                self._realtime_step(now)
 
-    def _realtime_step(self) -> None:
-        if not self.running:
-            return
-        now = time.perf_counter()
+    def _realtime_step(self, now: float) -> None:
         expected = self.sim.k  # the command that answers the sample published last
         index, tau1, tau2 = self._latest_command
-        self.timing.tick(now, fresh=index == expected)
+        self.timing.tick(now, self._schedule.deadline(expected + 1), fresh=index == expected)
         # the watchdog: safe torque off when no command came for command_timeout, or the
         # newest one answers a sample older than that (a controller that lags)
         if (now - self._last_command_time > self.command_timeout_realtime

@@ -1,4 +1,4 @@
-"""Timing figures of a realtime run: tick schedule, latency, misses.
+"""Timing of a realtime run: the tick schedule, and figures of latency and misses.
 
 Storage is allocated once for the whole run, so recording a tick or a command
 costs an index store, not an allocation.
@@ -20,6 +20,27 @@ def _percentiles(values: list[float]) -> dict[str, float | None]:
     return {"p50": at(0.50), "p99": at(0.99), "max": ordered[-1]}
 
 
+class TickSchedule:
+    """Sample k is due at ``start + k * dt`` on the monotonic clock, whatever happened before.
+
+    A timer that skips the periods it missed (rcl's does) lets sample time fall behind
+    wall time for good; a plant that asks :meth:`due` on each wake-up and integrates every
+    sample that is due catches up instead, so the schedule cannot drift.
+    """
+
+    def __init__(self, start: float, dt: float):
+        self.start = start
+        self.dt = dt
+
+    def due(self, now: float) -> int:
+        """The newest sample whose time has come at ``now`` (to a nanosecond: a sample due
+        exactly now, up to rounding of the clock's seconds, is due)."""
+        return int((now - self.start) / self.dt + 1e-6)
+
+    def deadline(self, index: int) -> float:
+        return self.start + index * self.dt
+
+
 class TimingStats:
     """Wall-clock events of one run of ``samples`` samples (times in seconds)."""
 
@@ -29,6 +50,7 @@ class TimingStats:
         self._published = array("d", [math.nan]) * samples
         self._latency = array("d", [math.nan]) * samples
         self._ticks = array("d", [math.nan]) * samples
+        self._lateness = array("d", [math.nan]) * samples
         self.ticks = 0
         self.commands = 0
         self.late_commands = 0
@@ -53,10 +75,12 @@ class TimingStats:
         if index < current:
             self.late_commands += 1
 
-    def tick(self, now: float, fresh: bool) -> None:
-        """A realtime tick at ``now``; ``fresh`` if the command for the last sample was there."""
+    def tick(self, now: float, deadline: float, fresh: bool) -> None:
+        """A realtime tick at ``now`` for a sample due at ``deadline``; ``fresh`` if the
+        command for the last sample was there."""
         if self.ticks < self.samples:
             self._ticks[self.ticks] = now
+            self._lateness[self.ticks] = now - deadline
         self.ticks += 1
         if not fresh:
             self.stale_ticks += 1
@@ -71,21 +95,27 @@ class TimingStats:
         tenth = len(ticks) // 10
 
         def window_rate(part):
-            return (len(part) - 1) / (part[-1] - part[0]) if len(part) > 1 else None
+            return ((len(part) - 1) / (part[-1] - part[0])
+                    if len(part) > 1 and part[-1] > part[0] else None)
         latency = [x * 1e3 for x in self._latency if not math.isnan(x)]
+        lateness = [x * 1e3 for x in self._lateness if not math.isnan(x)]
         return {
             "mode": mode,
             "target_rate_hz": 1.0 / dt,
             "achieved_rate_hz": rate,
-            # the schedule's drift: the rate over the first and the last tenth of the run
+            # drift shows as different rates over the first and the last tenth of the run
             "rate_first_tenth_hz": window_rate(ticks[:tenth]),
             "rate_last_tenth_hz": window_rate(ticks[-tenth:]) if tenth else None,
-            # how far sample time fell behind wall time over the run (skipped periods)
-            "sample_clock_lag_s": ((ticks[-1] - ticks[0]) - (len(ticks) - 1) * dt
-                                   if len(ticks) > 1 else None),
+            # how far the last sample ran behind its due time (it does not add up over a run)
+            "sample_clock_lag_s": lateness[-1] / 1e3 if lateness else None,
             "ticks": self.ticks,
             "tick_gap_ms": _percentiles(gaps),
+            # wake-ups more than 1.5 periods after the one before
             "late_ticks": sum(1 for g in gaps if g > 1.5 * dt * 1e3),
+            # time from a sample's due time to its tick
+            "tick_lateness_ms": _percentiles(lateness),
+            # samples integrated more than a period after their due time, in a catch-up
+            "catch_up_ticks": sum(1 for x in lateness if x > dt * 1e3),
             "latency_ms": _percentiles(latency),
             "commands": self.commands,
             "commands_missed_tick": self.late_commands,

@@ -71,12 +71,15 @@ def main() -> None:
         bag_size = sum(p.stat().st_size for p in (out / "bag").glob("*"))
     t = document["timing"]
     print(f"realtime soak, {args.duration:g} s of stride_nominal with recording")
-    print(f"tick schedule: {t['achieved_rate_hz']:.2f} Hz overall, first tenth "
-          f"{t['rate_first_tenth_hz']:.2f} Hz, last tenth {t['rate_last_tenth_hz']:.2f} Hz; "
-          f"sample time behind wall time by {t['sample_clock_lag_s']:.3f} s at the end; "
+    lateness = t["tick_lateness_ms"]
+    print(f"tick schedule: {t['achieved_rate_hz']:.3f} Hz overall, first tenth "
+          f"{t['rate_first_tenth_hz']:.3f} Hz, last tenth {t['rate_last_tenth_hz']:.3f} Hz; "
+          f"last sample {t['sample_clock_lag_s'] * 1e3:.3f} ms after its due time; "
+          f"lateness p50/p99/max {lateness['p50']:.3f}/{lateness['p99']:.3f}/"
+          f"{lateness['max']:.3f} ms; {t['catch_up_ticks']} samples caught up; "
           f"gap p99 {t['tick_gap_ms']['p99']:.3f} ms, max {t['tick_gap_ms']['max']:.3f} ms; "
-          f"{t['late_ticks']} ticks over 1.5 ms late; {t['commands_missed_tick']} commands missed "
-          f"their tick; {t['watchdog_ticks']} watchdog ticks")
+          f"{t['late_ticks']} wake-ups over 1.5 ms apart; {t['commands_missed_tick']} commands "
+          f"missed their tick; {t['watchdog_ticks']} watchdog ticks")
     print(f"samples: {document['samples']}, metrics lost {document['lost_samples']}; bag "
           f"{document['bag_messages']['/joint_states']} /joint_states, complete "
           f"{document['bag_complete']}, {bag_size / 1e6:.1f} MB")

@@ -153,24 +153,50 @@ def _start_exo_run(tmp_path, *extra):
     return process
 
 
-def test_a_killed_node_ends_the_run_with_a_one_line_reason_and_no_process_left(tmp_path):
-    process = _start_exo_run(tmp_path, "--bag", str(tmp_path / "bag"))
+def _kill_controller(process, tmp_path) -> str:
+    """kill -9 the controller of a running ``exo run``; its stderr once it has ended (exit 1
+    with a one-line reason and no node left behind are checked here)."""
     controller = subprocess.run(["pgrep", "-f", f"exo_controller.node.*{tmp_path}"],
                                 capture_output=True, text=True).stdout.split()
     assert controller, "the controller process was not found"
     os.kill(int(controller[0]), signal.SIGKILL)
     _, stderr = process.communicate(timeout=60)
     assert process.returncode == 1
-    lines = stderr.strip().splitlines()
-    assert "exo: error: exo_controller exited with status -9" in lines[-1]
+    assert "exo: error: exo_controller exited with status -9" in stderr.strip().splitlines()[-1]
     assert "Traceback" not in stderr
     assert _children_of(tmp_path / "out") == []
-    (path,) = (tmp_path / "bag").glob("*.mcap")  # the bag is readable up to the fault
+    return stderr
+
+
+def _bag_states(bag):
+    """(stamp ns, effort) of every /joint_states in the bag, read with the mcap reader."""
+    (path,) = bag.glob("*.mcap")
     with open(path, "rb") as stream:
         reader = make_reader(stream, decoder_factories=[DecoderFactory()])
-        stamps = [msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec for _, _, _, msg in
-                  reader.iter_decoded_messages(topics=["/joint_states"])]
+        return [(msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec, tuple(msg.effort))
+                for _, _, _, msg in reader.iter_decoded_messages(topics=["/joint_states"])]
+
+
+def test_a_killed_node_ends_the_run_with_a_one_line_reason_and_no_process_left(tmp_path):
+    process = _start_exo_run(tmp_path, "--bag", str(tmp_path / "bag"))
+    _kill_controller(process, tmp_path)
+    stamps = [stamp for stamp, _ in _bag_states(tmp_path / "bag")]  # readable up to the fault
     assert len(stamps) > 1000 and stamps == sorted(stamps)
+
+
+def test_in_realtime_a_killed_controller_gives_zero_torque_before_the_run_stops(tmp_path):
+    process = _start_exo_run(tmp_path, "--mode", "realtime", "--bag", str(tmp_path / "bag"))
+    _kill_controller(process, tmp_path)
+    states = _bag_states(tmp_path / "bag")
+    stamps = [stamp for stamp, _ in states]
+    assert len(stamps) > 1000 and stamps == sorted(stamps)
+    last_driven = max(i for i, (_, effort) in enumerate(states) if effort != (0.0, 0.0))
+    after = states[last_driven + 1:]
+    # the watchdog's zero torque from command_timeout (20 ms) after the last command on,
+    # recorded for the orchestrator's aftermath (250 ms)
+    assert len(after) > 100 and all(effort == (0.0, 0.0) for _, effort in after)
+    plant_log = (tmp_path / "out" / "logs" / "exo_plant.log").read_text()
+    assert "safe torque off" in plant_log
 
 
 def test_sigterm_stops_the_run_and_every_node(tmp_path):
@@ -195,3 +221,99 @@ def test_two_runs_at_once_use_separate_domains_and_both_are_right(tmp_path):
     for law, document in zip(LAWS, documents, strict=True):
         offline = run_offline(load_scenario("paper_hip_disturbance"), law, duration=3.0)
         _close(document["joints"], offline.joints)
+
+
+def _joint_state_bytes(index, names=("hip", "knee"), position=(0.5, -0.1),
+                       velocity=(0.0, 0.0), effort=(0.0, 0.0)):
+    from exo_common.cdr import JointStateEncoder
+
+    sec, nanosec = divmod(index * 1_000_000, 1_000_000_000)
+    return JointStateEncoder(names).encode(sec, nanosec, position, velocity, effort)
+
+
+# what a faulty or hostile node publishes into the graph, and the reason it must be refused
+BAD_COMMANDS = {  # to the plant, on /joint_command
+    "non_finite": _joint_state_bytes(0, position=(), velocity=(), effort=(float("nan"), 1.0)),
+    "wrong_size": _joint_state_bytes(0, position=(), velocity=(), effort=(1.0, 2.0, 3.0)),
+    "unknown_joints": _joint_state_bytes(0, names=("hip", "ankle"), effort=(1.0, 2.0)),
+    "stamp_ahead": _joint_state_bytes(7999, position=(), velocity=(), effort=(50.0, 50.0)),
+    "malformed": b"\x00\x01\x00\x00junk",
+}
+BAD_STATES = {  # to the controller and the metrics node, on /joint_states
+    "non_finite": _joint_state_bytes(0, position=(float("inf"), 0.0)),
+    "wrong_size": _joint_state_bytes(0, effort=(1.0,)),
+    "unknown_joints": _joint_state_bytes(0, names=("knee", "ankle")),
+    "stamp_backwards": _joint_state_bytes(0),  # sample 0, published once the run is past it
+    "malformed": b"\x00\x01\x00\x00junk",
+}
+
+
+def test_bad_messages_published_into_a_running_graph_are_refused_counted_and_never_applied(
+        tmp_path, monkeypatch):
+    import rclpy
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+    from rclpy.context import Context
+    from rclpy.executors import SingleThreadedExecutor
+    from rosgraph_msgs.msg import Clock
+    from sensor_msgs.msg import JointState
+
+    from exo_bringup.domain import lease_domain
+    from exo_common.ros import CLOCK_QOS, COMMAND_QOS, REPORT_QOS, STATE_QOS
+
+    lease = lease_domain()
+    domain = lease.domain_id
+    lease.release()  # exo run takes it from the environment and holds it
+    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    process = subprocess.Popen(
+        [sys.executable, "-m", "exo_bringup", "run", "--scenario", "paper_hip_disturbance",
+         "--duration", "8", "--out", str(tmp_path)], env=dict(os.environ,
+                                                              ROS_DOMAIN_ID=str(domain)),
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    context = Context()
+    rclpy.init(context=context, domain_id=domain)
+    try:
+        node = rclpy.create_node("intruder", context=context)
+        executor = SingleThreadedExecutor(context=context)
+        executor.add_node(node)
+        clock = []
+        warnings = {}
+        node.create_subscription(Clock, "/clock", lambda m: clock.append(m.clock.sec), CLOCK_QOS)
+        node.create_subscription(DiagnosticArray, "/diagnostics", lambda m: warnings.update(
+            {s.name: s.message for s in m.status if s.level == DiagnosticStatus.WARN}),
+            REPORT_QOS)
+        commands = node.create_publisher(JointState, "/joint_command", COMMAND_QOS)
+        states = node.create_publisher(JointState, "/joint_states", STATE_QOS)
+
+        def spin_until(condition, timeout=60.0):
+            deadline = time.monotonic() + timeout
+            while not condition() and time.monotonic() < deadline and process.poll() is None:
+                executor.spin_once(timeout_sec=0.01)
+            return condition()
+
+        # the run is past sample 1000 and both victims' subscriptions see this node
+        assert spin_until(lambda: clock and clock[-1] >= 1 and
+                          commands.get_subscription_count() >= 1 and
+                          states.get_subscription_count() >= 2)
+        for data in BAD_COMMANDS.values():
+            commands.publish(data)
+        for data in BAD_STATES.values():
+            states.publish(data)
+        names = ("exo_plant: input", "exo_controller: input", "exo_metrics: input")
+        assert spin_until(lambda: all(warnings.get(name) == "5 messages refused"
+                                      for name in names))
+        _, stderr = process.communicate(timeout=60)
+    finally:
+        process.kill()
+        executor.shutdown()
+        node.destroy_node()
+        context.try_shutdown()
+    assert process.returncode == 0, stderr
+    document = json.loads((tmp_path / "metrics.json").read_text())
+    assert document["timing"]["refused_messages"] == dict.fromkeys(
+        ("stamp_backwards",), 0) | dict.fromkeys(BAD_COMMANDS, 1)
+    for node_name in ("exo_controller", "exo_metrics"):
+        assert document["refused_messages"][node_name] == dict.fromkeys(
+            ("stamp_ahead",), 0) | dict.fromkeys(BAD_STATES, 1)
+    # never applied: the run is the offline engine's to 1e-9
+    offline = run_offline(load_scenario("paper_hip_disturbance"), "pd_adrc", duration=8.0)
+    _close(document["joints"], offline.joints)

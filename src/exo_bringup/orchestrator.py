@@ -43,6 +43,9 @@ NODE_MODULES = (("exo_plant", "exo_plant.node"), ("exo_trajectory", "exo_traject
                 ("exo_controller", "exo_controller.node"), ("exo_metrics", "exo_metrics.node"))
 CONNECT_TIMEOUT = 60.0   # s of wall time for processes to start and discover each other
 STALL_TIMEOUT = 30.0     # s of wall time without progress before a run is declared stuck
+# realtime: after a node fails, the bag keeps this long of what the plant did next (its
+# watchdog's safe torque off comes command_timeout after the last command)
+AFTERMATH_S = 0.25
 FASTDDS_PROFILE = Path(__file__).with_name("fastdds.xml")
 STOP_GRACE = 5.0         # s between SIGINT and SIGTERM, and between SIGTERM and SIGKILL
 
@@ -140,8 +143,19 @@ def stop_children(children: list[_Child]) -> None:
         child.close_log()
 
 
+def ros_environment(domain_id: int) -> dict[str, str]:
+    """The ROS 2 variables of every process of a run (and of ``exo bench``'s ping-pong)."""
+    return {"ROS_DOMAIN_ID": str(domain_id),
+            "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST",
+            "RMW_IMPLEMENTATION": "rmw_fastrtps_cpp",
+            # publish() writes in the calling thread: no hand-off to a sender thread on
+            # the 1 kHz path (ASYNCHRONOUS halves the lockstep rate)
+            "RMW_FASTRTPS_PUBLICATION_MODE": "SYNCHRONOUS",
+            "FASTRTPS_DEFAULT_PROFILES_FILE": str(FASTDDS_PROFILE)}
+
+
 @contextlib.contextmanager
-def _environment(values: dict[str, str]):
+def environment(values: dict[str, str]):
     """Set environment variables for the duration of the block, then restore them."""
     saved = {key: os.environ.get(key) for key in values}
     os.environ.update(values)
@@ -185,13 +199,7 @@ class _GraphRun:
             run_file = out / "run_parameters.yaml"
             run_file.write_text(yaml.safe_dump(_run_parameters(request, self.duration),
                                                sort_keys=False))
-            ros_env = {"ROS_DOMAIN_ID": str(self.lease.domain_id),
-                       "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST",
-                       "RMW_IMPLEMENTATION": "rmw_fastrtps_cpp",
-                       # publish() writes in the calling thread: no hand-off to a sender
-                       # thread on the 1 kHz path (ASYNCHRONOUS halves the lockstep rate)
-                       "RMW_FASTRTPS_PUBLICATION_MODE": "SYNCHRONOUS",
-                       "FASTRTPS_DEFAULT_PROFILES_FILE": str(FASTDDS_PROFILE)}
+            ros_env = ros_environment(self.lease.domain_id)
             env = dict(os.environ, PYTHONUNBUFFERED="1", **ros_env)
             self.launched = time.perf_counter()
             for name, module in NODE_MODULES:
@@ -201,7 +209,7 @@ class _GraphRun:
             # This process joins the same domain, localhost only, with the same Fast DDS
             # profile: the variables are set while the run lasts (Fast DDS reads them when
             # it creates this process's participant) and restored by close().
-            self._environment.enter_context(_environment(ros_env))
+            self._environment.enter_context(environment(ros_env))
             rclpy.init(context=self.context, domain_id=self.lease.domain_id,
                        signal_handler_options=SignalHandlerOptions.NO)
             self.node = rclpy.create_node("exo_orchestrator", context=self.context)
@@ -229,6 +237,15 @@ class _GraphRun:
                 self.context.try_shutdown()
             self._environment.close()
             self.lease.release()
+
+    def record_aftermath(self) -> None:
+        """Realtime, a node has failed: record AFTERMATH_S more of the others, unchecked."""
+        if self.request.mode != "realtime" or self.recorder is None:
+            return
+        deadline = time.perf_counter() + AFTERMATH_S
+        while time.perf_counter() < deadline:
+            self.executor.spin_once(timeout_sec=0.01)
+            self.recorder.drain()
 
     def check_children(self) -> None:
         for child in self.children:
@@ -464,5 +481,8 @@ def run_graph(request: RunRequest, progress=None) -> dict:
     run = _GraphRun(request, progress)
     try:
         return run.run()
+    except GraphError:
+        run.record_aftermath()
+        raise
     finally:
         run.close()

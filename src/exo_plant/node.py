@@ -128,6 +128,7 @@ class PlantNode(Node):
         self._latest_command = (-1, 0.0, 0.0)  # (sample index, hip, knee)
         self._timer = None
         self._schedule: TickSchedule | None = None
+        self._torque_off = False
 
     def _on_parameter(self, name: str, value) -> None:
         if name == "lockstep.command_timeout":
@@ -293,10 +294,20 @@ class PlantNode(Node):
         self.timing.tick(now, self._schedule.deadline(expected + 1), fresh=index == expected)
         # the watchdog: safe torque off when no command came for command_timeout, or the
         # newest one answers a sample older than that (a controller that lags)
-        if (now - self._last_command_time > self.command_timeout_realtime
-                or (expected - index) * self.config.dt > self.command_timeout_realtime):
+        torque_off = (now - self._last_command_time > self.command_timeout_realtime
+                      or (expected - index) * self.config.dt > self.command_timeout_realtime)
+        if torque_off:
             tau1 = tau2 = 0.0
             self.timing.watchdog_ticks += 1
+        if torque_off != self._torque_off:  # logged on a change only, never per tick
+            self._torque_off = torque_off
+            if torque_off:
+                self.get_logger().warning(
+                    f"safe torque off at t = {self.sim.time:.3f} s: no fresh /joint_command "
+                    f"within command_timeout = {self.command_timeout_realtime:g} s")
+            else:
+                self.get_logger().info(f"fresh /joint_command at t = {self.sim.time:.3f} s: "
+                                       "torque restored")
         self._advance(tau1, tau2)
 
     def _on_diagnostics_timer(self) -> None:

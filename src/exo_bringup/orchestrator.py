@@ -46,6 +46,7 @@ STALL_TIMEOUT = 30.0     # s of wall time without progress before a run is decla
 # realtime: after a node fails, the bag keeps this long of what the plant did next (its
 # watchdog's safe torque off comes command_timeout after the last command)
 AFTERMATH_S = 0.25
+AFTERMATH_WALL_S = 2.0
 FASTDDS_PROFILE = Path(__file__).with_name("fastdds.xml")
 STOP_GRACE = 5.0         # s between SIGINT and SIGTERM, and between SIGTERM and SIGKILL
 
@@ -239,11 +240,13 @@ class _GraphRun:
             self.lease.release()
 
     def record_aftermath(self) -> None:
-        """Realtime, a node has failed: record AFTERMATH_S more of the others, unchecked."""
+        """Realtime, a node has failed: record the others for AFTERMATH_S more of the
+        plant's sample time (at most AFTERMATH_WALL_S of wall time), unchecked."""
         if self.request.mode != "realtime" or self.recorder is None:
             return
-        deadline = time.perf_counter() + AFTERMATH_S
-        while time.perf_counter() < deadline:
+        until_ns = self.clock_ns + int(AFTERMATH_S * 1e9)
+        deadline = time.perf_counter() + AFTERMATH_WALL_S
+        while self.clock_ns < until_ns and time.perf_counter() < deadline:
             self.executor.spin_once(timeout_sec=0.01)
             self.recorder.drain()
 

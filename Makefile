@@ -21,8 +21,7 @@ test: $(STAMP)
 	$(BIN)/python -m pytest -q
 
 bench: $(STAMP)
-	$(BIN)/python benchmarks/bench_offline.py
-	$(BIN)/python benchmarks/bench_graph.py
+	$(BIN)/exo bench --out results/bench.json
 
 clean:
 	rm -rf $(VENV) results build src/*.egg-info

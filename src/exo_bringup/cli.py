@@ -110,6 +110,15 @@ def _parser() -> argparse.ArgumentParser:
                       help="output directory (default: BAG/../figures)")
 
     commands.add_parser("scenarios", help="list the scenarios, one line each")
+
+    bench = commands.add_parser(
+        "bench", help="measure speed: offline, lockstep and realtime graph, start-up",
+        description="Measure the offline engine, the lockstep and realtime graph and the "
+                    "start-up, each beside its goal and its floor (a numpy loop; a raw "
+                    "rclpy ping-pong between two processes); print a table.")
+    bench.add_argument("--quick", action="store_true",
+                       help="fewer repeats and shorter graph runs (within a minute)")
+    bench.add_argument("--out", type=Path, metavar="FILE", help="write the figures as JSON")
     return parser
 
 
@@ -317,6 +326,18 @@ def _scenarios(_args) -> int:
     return 0
 
 
+def _bench(args) -> int:
+    from . import bench
+    from .orchestrator import GraphError
+    from .pingpong import PingPongError
+
+    try:
+        return bench.main(args.quick, args.out)
+    except (GraphError, PingPongError) as err:
+        print(f"exo: error: {err}", file=sys.stderr)
+        return 1
+
+
 def _interrupt(signum, _frame):
     raise KeyboardInterrupt(signal.Signals(signum).name)
 
@@ -324,7 +345,7 @@ def _interrupt(signum, _frame):
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     handlers = {"offline": _offline, "run": _run, "bag-metrics": _bag_metrics,
-                "paper": _paper, "plot": _plot, "scenarios": _scenarios}
+                "paper": _paper, "plot": _plot, "scenarios": _scenarios, "bench": _bench}
     # SIGTERM stops a run as Ctrl-C does: every child is stopped on the way out
     signal.signal(signal.SIGTERM, _interrupt)
     try:

@@ -1,0 +1,68 @@
+"""exo bench: the floors compute what they are compared with, and the JSON's layout."""
+import json
+import subprocess
+import sys
+
+import pytest
+
+from exo_bringup.floors import FloorUnsupported, run_numpy_floor
+from exo_bringup.offline import run_offline
+from exo_bringup.scenario import load_scenario
+
+
+@pytest.mark.parametrize("scenario", ["paper_nominal", "paper_knee_disturbance"])
+def test_the_numpy_floor_computes_the_engines_indices(scenario):
+    # 2.5 s: the knee disturbance acts from 2 s
+    ours, _ = run_numpy_floor(load_scenario(scenario), duration=2.5)
+    engine = run_offline(load_scenario(scenario), "pd_adrc", duration=2.5).joints
+    for joint in ("hip", "knee"):
+        assert ours[joint] == pytest.approx(engine[joint], rel=1e-9)
+
+
+def test_the_numpy_floor_refuses_what_it_does_not_implement():
+    scenario = load_scenario("paper_nominal", {"exo_plant": {"disturbance.type": "payload"}})
+    with pytest.raises(FloorUnsupported, match="step_torque"):
+        run_numpy_floor(scenario, duration=0.1)
+
+
+def _number(value):
+    return isinstance(value, (int, float)) and not isinstance(value, bool) and value >= 0
+
+
+def _spread(section):
+    assert {"median", "min", "max", "values"} <= set(section)
+    assert section["min"] <= section["median"] <= section["max"]
+    assert all(_number(v) for v in section["values"])
+
+
+def test_quick_bench_writes_the_documented_json(tmp_path):
+    out = tmp_path / "bench.json"
+    result = subprocess.run([sys.executable, "-m", "exo_bringup", "bench", "--quick", "--out",
+                             str(out)], capture_output=True, text=True, timeout=300)
+    assert result.returncode == 0, result.stderr
+    document = json.loads(out.read_text())
+    assert document["schema"] == "exo-bench/1" and document["quick"] is True
+    assert {"cpu", "cores", "python", "rclpy", "rmw"} <= set(document["machine"])
+    offline = document["offline"]
+    _spread(offline["run_s"])
+    _spread(offline["floor"]["run_s"])
+    assert offline["samples"] == 8000 and _number(offline["ticks_per_s"])
+    assert offline["speedup_over_floor"] == pytest.approx(
+        offline["floor"]["run_s"]["median"] / offline["run_s"]["median"])
+    for variant in ("executor", "hot_path"):
+        pingpong = document["pingpong"][variant]
+        assert pingpong["round_trips"] > 0 and pingpong["hops_per_round_trip"] == 2
+        assert pingpong["rtt_us"]["p50"] <= pingpong["rtt_us"]["p99"] <= pingpong["rtt_us"]["max"]
+    lockstep = document["lockstep"]
+    for key in ("no_recording", "recording"):
+        _spread(lockstep[key]["real_time_factor"])
+    best = max(p["round_trips_per_s"] for p in document["pingpong"].values())
+    assert lockstep["ceiling_real_time_factor"] == pytest.approx(best / 1000.0)
+    _spread(document["startup"]["startup_s"])
+    assert document["startup"]["runs"] == 3  # two lockstep runs and the realtime one
+    realtime = document["realtime"]
+    assert realtime["latency_ms"]["p50"] <= realtime["latency_ms"]["p99"]
+    assert isinstance(realtime["missed_ticks"], int) and realtime["lost_samples"] == 0
+    for section in ("offline", "lockstep", "startup", "realtime"):
+        assert isinstance(document[section]["meets_goal"], bool)
+    assert "lockstep real-time factor" in result.stdout and "machine:" in result.stdout

@@ -80,7 +80,9 @@ class DiscreteESO:
 
     def update(self, y: float, v_prev: float, dt: float) -> None:
         """Advance one period dt > 0 to sample y, input v_prev held over it."""
-        l1, l2, l3 = self.gains(dt)
+        if dt != self._gain_dt:
+            self.gains(dt)
+        l1, l2, l3 = self._l1, self._l2, self._l3
         z1, z2, z3 = self.z1, self.z2, self.z3
         if self.discretization == "zoh":
             half_t2 = 0.5 * dt * dt

@@ -123,6 +123,8 @@ class ExoskeletonModel:
         self._g1 = (p.m1 * p.r1 + p.m2 * p.L1) * p.g
         self._g2 = p.m2 * p.r2 * p.g
         self._g2_uses_cos = p.variant == "paper"
+        # accel(q1, q2, dq1, dq2, tau1, tau2) -> q'': the scalar path of the 1 kHz loop
+        self.accel = self._scalar_accel()
 
     # -- scalar fast path --------------------------------------------------
     def inertia(self, q2: float) -> tuple[float, float, float]:
@@ -132,23 +134,30 @@ class ExoskeletonModel:
                 self._m22 + self._m12_cos * c2,
                 self._m22)
 
-    def accel(self, q1: float, q2: float, dq1: float, dq2: float,
-              tau1: float, tau2: float) -> tuple[float, float]:
-        """q'' for net generalised force ``tau`` (= u - d), scalar arithmetic."""
-        c2 = math.cos(q2)
-        s2 = math.sin(q2)
-        m11 = self._m11_const + self._m11_cos * c2
-        m12 = self._m22 + self._m12_cos * c2
-        m22 = self._m22
-        hs = self._h * s2
-        s12 = math.sin(q1 + q2)
-        g2 = self._g2 * (math.cos(q1 + q2) if self._g2_uses_cos else s12)
-        # rhs = tau - C q' - G
-        r1 = (tau1 + hs * dq2 * dq1 + hs * (dq1 + dq2) * dq2
-              - self._g1 * math.sin(q1) - self._g2 * s12)
-        r2 = tau2 - hs * dq1 * dq1 - g2
-        det = m11 * m22 - m12 * m12
-        return ((m22 * r1 - m12 * r2) / det, (m11 * r2 - m12 * r1) / det)
+    def _scalar_accel(self):
+        """The scalar forward dynamics as a closure: its constants are cell variables,
+        not attribute lookups (four calls per RK4 step, 32,000 per 8 s run)."""
+        m11_const, m11_cos, m12_cos, m22 = (self._m11_const, self._m11_cos, self._m12_cos,
+                                            self._m22)
+        h, g1, g2_gain, g2_uses_cos = self._h, self._g1, self._g2, self._g2_uses_cos
+        sin, cos = math.sin, math.cos
+
+        def accel(q1: float, q2: float, dq1: float, dq2: float,
+                  tau1: float, tau2: float) -> tuple[float, float]:
+            """q'' for net generalised force ``tau`` (= u - d), scalar arithmetic."""
+            c2 = cos(q2)
+            m11 = m11_const + m11_cos * c2
+            m12 = m22 + m12_cos * c2
+            hs = h * sin(q2)
+            s12 = sin(q1 + q2)
+            g2 = g2_gain * (cos(q1 + q2) if g2_uses_cos else s12)
+            # rhs = tau - C q' - G
+            r1 = tau1 + hs * dq2 * dq1 + hs * (dq1 + dq2) * dq2 - g1 * sin(q1) - g2_gain * s12
+            r2 = tau2 - hs * dq1 * dq1 - g2
+            det = m11 * m22 - m12 * m12
+            return (m22 * r1 - m12 * r2) / det, (m11 * r2 - m12 * r1) / det
+
+        return accel
 
     # -- numpy public API ----------------------------------------------------
     def mass_matrix(self, q) -> np.ndarray:

@@ -40,6 +40,16 @@ def _switch(text: str) -> Switch:
         raise argparse.ArgumentTypeError(str(err)) from None
 
 
+def _priority(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        value = 0
+    if not 1 <= value <= 99:
+        raise argparse.ArgumentTypeError(f"expected an integer in 1..99, got {text!r}")
+    return value
+
+
 def _parser() -> argparse.ArgumentParser:
     parser = _Parser(
         prog="exo", description="Observer-based (ADRC) control of a 2-DOF exoskeleton.")
@@ -77,6 +87,9 @@ def _parser() -> argparse.ArgumentParser:
                           "(repeatable)")
     run.add_argument("--bag", type=Path, metavar="DIR",
                      help="record the run into a rosbag2 bag (MCAP) at DIR")
+    run.add_argument("--rt-priority", type=_priority, metavar="N",
+                     help="run exo_plant and exo_controller under SCHED_FIFO priority N "
+                          "(1-99; needs root or CAP_SYS_NICE)")
     run.add_argument("--out", type=Path, metavar="DIR",
                      help="output directory (default: results/run/SCENARIO_CONTROLLER_MODE)")
 
@@ -177,7 +190,8 @@ def _run(args) -> int:
     if args.bag is not None and args.bag.exists():
         raise UsageError(f"--bag {args.bag}: already exists; choose a new directory")
     out = args.out or Path("results") / "run" / f"{scenario.name}_{law}_{args.mode}"
-    request = RunRequest(scenario, law, args.mode, None, tuple(args.switch), args.bag, out)
+    request = RunRequest(scenario, law, args.mode, None, tuple(args.switch), args.bag, out,
+                         args.rt_priority)
     tty = sys.stderr.isatty()
     reported = [0.0]
 

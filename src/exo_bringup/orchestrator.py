@@ -41,6 +41,7 @@ from .scenario import Scenario
 
 NODE_MODULES = (("exo_plant", "exo_plant.node"), ("exo_trajectory", "exo_trajectory.node"),
                 ("exo_controller", "exo_controller.node"), ("exo_metrics", "exo_metrics.node"))
+CRITICAL_PATH = ("exo_plant", "exo_controller")  # what --rt-priority raises
 CONNECT_TIMEOUT = 60.0   # s of wall time for processes to start and discover each other
 STALL_TIMEOUT = 30.0     # s of wall time without progress before a run is declared stuck
 # realtime: after a node fails, the bag keeps this long of what the plant did next (its
@@ -68,6 +69,8 @@ class RunRequest:
     switches: tuple[Switch, ...] = ()
     bag: Path | None = None
     out: Path = Path("results/run")
+    # SCHED_FIFO priority (1-99) of the critical path, the plant and the controller
+    realtime_priority: int | None = None
 
 
 def run_parameters(request: RunRequest, duration: float) -> dict:
@@ -122,6 +125,15 @@ class _Child:
 
     def close_log(self) -> None:
         self._log.close()
+
+
+def _set_fifo(child: _Child, priority: int) -> None:
+    try:
+        os.sched_setscheduler(child.process.pid, os.SCHED_FIFO, os.sched_param(priority))
+    except PermissionError:
+        raise GraphError(f"--rt-priority {priority}: SCHED_FIFO for {child.name} was refused "
+                         "(needs root or CAP_SYS_NICE, and a real-time budget: "
+                         "kernel.sched_rt_runtime_us)") from None
 
 
 def stop_children(children: list[_Child]) -> None:
@@ -204,8 +216,11 @@ class _GraphRun:
             env = dict(os.environ, PYTHONUNBUFFERED="1", **ros_env)
             self.launched = time.perf_counter()
             for name, module in NODE_MODULES:
-                self.children.append(_Child(name, module, [*scenario.files, run_file], env,
-                                            out / "logs"))
+                child = _Child(name, module, [*scenario.files, run_file], env, out / "logs")
+                self.children.append(child)
+                if request.realtime_priority is not None and name in CRITICAL_PATH:
+                    # set before the child starts its threads: each inherits the policy
+                    _set_fifo(child, request.realtime_priority)
             self.context = Context()
             # This process joins the same domain, localhost only, with the same Fast DDS
             # profile: the variables are set while the run lasts (Fast DDS reads them when

@@ -154,3 +154,11 @@ def test_run_refuses_an_invalid_domain(tmp_path):
     result = subprocess.run(EXO + ["run", "--scenario", "paper_nominal", "--out", str(tmp_path)],
                             capture_output=True, text=True, env=env, timeout=60)
     _assert_one_line_error(result, "ROS_DOMAIN_ID")
+
+
+@pytest.mark.parametrize("value", ["0", "100", "high"])
+def test_an_invalid_rt_priority_is_refused_in_one_line(value):
+    result = _exo("run", "--scenario", "paper_nominal", "--rt-priority", value)
+    assert result.returncode == 2
+    assert result.stderr.strip() == (f"exo: error: run: argument --rt-priority: expected "
+                                      f"an integer in 1..99, got {value!r} (see exo run --help)")

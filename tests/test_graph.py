@@ -317,3 +317,21 @@ def test_bad_messages_published_into_a_running_graph_are_refused_counted_and_nev
     # never applied: the run is the offline engine's to 1e-9
     offline = run_offline(load_scenario("paper_hip_disturbance"), "pd_adrc", duration=8.0)
     _close(document["joints"], offline.joints)
+
+
+@pytest.mark.skipif(os.geteuid() != 0, reason="SCHED_FIFO needs root or CAP_SYS_NICE")
+def test_rt_priority_runs_the_plant_and_the_controller_under_sched_fifo(tmp_path):
+    process = _start_exo_run(tmp_path, "--mode", "realtime", "--rt-priority", "10")
+    try:
+        policies = {}
+        for node in ("exo_plant", "exo_controller", "exo_metrics"):
+            (pid,) = subprocess.run(["pgrep", "-f", f"{node}.node.*{tmp_path}"],
+                                    capture_output=True, text=True).stdout.split()
+            # every thread: the node's own and those of rclpy and Fast DDS
+            policies[node] = {os.sched_getscheduler(int(task))
+                              for task in os.listdir(f"/proc/{pid}/task")}
+    finally:
+        process.send_signal(signal.SIGTERM)
+        process.communicate(timeout=60)
+    assert policies["exo_plant"] == policies["exo_controller"] == {os.SCHED_FIFO}
+    assert policies["exo_metrics"] == {os.SCHED_OTHER}

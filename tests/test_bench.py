@@ -1,5 +1,6 @@
 """exo bench: the floors compute what they are compared with, and the JSON's layout."""
 import json
+import os
 import subprocess
 import sys
 
@@ -59,10 +60,17 @@ def test_quick_bench_writes_the_documented_json(tmp_path):
     best = max(p["round_trips_per_s"] for p in document["pingpong"].values())
     assert lockstep["ceiling_real_time_factor"] == pytest.approx(best / 1000.0)
     _spread(document["startup"]["startup_s"])
-    assert document["startup"]["runs"] == 3  # two lockstep runs and the realtime one
     realtime = document["realtime"]
-    assert realtime["latency_ms"]["p50"] <= realtime["latency_ms"]["p99"]
-    assert isinstance(realtime["missed_ticks"], int) and realtime["lost_samples"] == 0
+    fifo = realtime["sched_fifo"]  # a second realtime run where SCHED_FIFO is permitted
+    assert (fifo is not None) == (os.geteuid() == 0)
+    # two lockstep runs and the realtime ones
+    assert document["startup"]["runs"] == 3 + (fifo is not None)
+    for run in (realtime, fifo) if fifo is not None else (realtime,):
+        assert run["latency_ms"]["p50"] <= run["latency_ms"]["p99"]
+        assert isinstance(run["missed_ticks"], int) and run["lost_samples"] == 0
+        assert isinstance(run["meets_goal"], bool)
+    if fifo is not None:
+        assert fifo["realtime_priority"] == 50 and realtime["realtime_priority"] is None
     for section in ("offline", "lockstep", "startup", "realtime"):
         assert isinstance(document[section]["meets_goal"], bool)
     assert "lockstep real-time factor" in result.stdout and "machine:" in result.stdout

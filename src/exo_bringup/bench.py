@@ -29,6 +29,7 @@ from pathlib import Path
 SCHEMA = "exo-bench/1"
 SCENARIO = "paper_nominal"
 CONTROLLER = "pd_adrc"
+FIFO_PRIORITY = 50  # the second realtime run's --rt-priority
 GOALS = {"offline_run_s": 0.05, "lockstep_real_time_factor": 5.0,
          "realtime_latency_p99_ms": 0.3, "realtime_missed_ticks": 0, "startup_s": 2.0}
 
@@ -153,16 +154,36 @@ def bench_graph(plan: Plan, pingpong: dict, say, workdir: Path) -> tuple[dict, d
         "fraction_of_ceiling_recording":
             lockstep["recording"]["real_time_factor"]["median"] / ceiling})
 
-    out = workdir / "realtime"
+    rtt_ms = {k: v / 1e3 for k, v in pingpong["hot_path"]["rtt_us"].items()}
+    realtime = _realtime(scenario, plan, workdir / "realtime", None, rtt_ms, startups, say)
+    if os.geteuid() == 0:  # SCHED_FIFO needs root (or CAP_SYS_NICE, not checked here)
+        realtime["sched_fifo"] = _realtime(scenario, plan, workdir / "realtime_fifo",
+                                           FIFO_PRIORITY, rtt_ms, startups, say)
+    else:
+        realtime["sched_fifo"] = None
+    startup = {"runs": len(startups), "startup_s": _spread(startups),
+               "goal_s": GOALS["startup_s"],
+               "meets_goal": statistics.median(startups) <= GOALS["startup_s"]}
+    return lockstep, startup, realtime
+
+
+def _realtime(scenario, plan: Plan, out: Path, priority: int | None, rtt_ms: dict,
+              startups: list, say) -> dict:
+    from .orchestrator import RunRequest, run_graph
+
     document = run_graph(RunRequest(scenario, CONTROLLER, mode="realtime",
-                                    duration=plan.realtime_duration, out=out))
+                                    duration=plan.realtime_duration, out=out,
+                                    realtime_priority=priority))
     startups.append(document["timing"]["startup_s"])
     t = document["timing"]
     missed = t["stale_command_ticks"]
-    rtt_ms = {k: v / 1e3 for k, v in pingpong["hot_path"]["rtt_us"].items()}
-    realtime = {
+    say(f"realtime{'' if priority is None else f' (SCHED_FIFO {priority})'}: "
+        f"{t['achieved_rate_hz']:.1f} Hz, latency p99 {t['latency_ms']['p99']:.3f} ms, "
+        f"{missed} missed ticks")
+    return {
         "scenario": SCENARIO, "controller": CONTROLLER, "duration_s": plan.realtime_duration,
-        "recording": False, "achieved_rate_hz": t["achieved_rate_hz"],
+        "recording": False, "realtime_priority": priority,
+        "achieved_rate_hz": t["achieved_rate_hz"],
         "latency_ms": t["latency_ms"], "tick_gap_ms": t["tick_gap_ms"],
         "tick_lateness_ms": t["tick_lateness_ms"], "catch_up_ticks": t["catch_up_ticks"],
         # a tick that applied an older command because the one for its sample was late
@@ -174,12 +195,6 @@ def bench_graph(plan: Plan, pingpong: dict, say, workdir: Path) -> tuple[dict, d
                        and missed <= GOALS["realtime_missed_ticks"]),
         "latency_floor_ms": rtt_ms,  # state out and command back: one round trip
     }
-    say(f"realtime: {t['achieved_rate_hz']:.1f} Hz, latency p99 {t['latency_ms']['p99']:.3f} "
-        f"ms, {missed} missed ticks")
-    startup = {"runs": len(startups), "startup_s": _spread(startups),
-               "goal_s": GOALS["startup_s"],
-               "meets_goal": statistics.median(startups) <= GOALS["startup_s"]}
-    return lockstep, startup, realtime
 
 
 def run_bench(quick: bool, say=lambda line: None) -> dict:
@@ -201,7 +216,6 @@ def table(document: dict) -> str:
     ls, st, rt = document["lockstep"], document["startup"], document["realtime"]
     rtf = ls["no_recording"]["real_time_factor"]["median"]
     rtf_bag = ls["recording"]["real_time_factor"]["median"]
-    p99 = rt["latency_ms"]["p99"]
     rows = [
         ("figure", "ours", "goal", "floor / ceiling", "ratio"),
         ("offline 8 s run, s", f"{off['run_s']['median']:.4f}", f"<= {off['goal_run_s']:g}",
@@ -221,15 +235,22 @@ def table(document: dict) -> str:
          f"{ls['fraction_of_ceiling_recording']:.0%} of ceiling"),
         ("start-up to connected graph, s", f"{st['startup_s']['median']:.2f}",
          f"<= {st['goal_s']:g}", "", f"max {st['startup_s']['max']:.2f}"),
-        ("realtime rate, Hz", f"{rt['achieved_rate_hz']:.1f}", "1000", "", ""),
-        ("realtime latency p50/p99/max, ms",
-         f"{rt['latency_ms']['p50']:.3f}/{p99:.3f}/{rt['latency_ms']['max']:.3f}",
-         f"p99 <= {rt['goal_latency_p99_ms']:g}",
-         f"rtt {rt['latency_floor_ms']['p50']:.3f}/{rt['latency_floor_ms']['p99']:.3f}",
-         f"p99 {p99 / rt['latency_floor_ms']['p99']:.1f}x rtt p99"),
-        ("realtime missed ticks", f"{rt['missed_ticks']}", f"{rt['goal_missed_ticks']}", "",
-         f"{rt['catch_up_ticks']} caught up"),
     ]
+    for label, run in (("realtime", rt), (f"realtime, SCHED_FIFO {FIFO_PRIORITY}",
+                                           rt["sched_fifo"])):
+        if run is None:
+            continue
+        p99 = run["latency_ms"]["p99"]
+        rows += [
+            (f"{label}: rate, Hz", f"{run['achieved_rate_hz']:.1f}", "1000", "", ""),
+            (f"{label}: latency p50/p99/max, ms",
+             f"{run['latency_ms']['p50']:.3f}/{p99:.3f}/{run['latency_ms']['max']:.3f}",
+             f"p99 <= {run['goal_latency_p99_ms']:g}",
+             f"rtt {run['latency_floor_ms']['p50']:.3f}/{run['latency_floor_ms']['p99']:.3f}",
+             f"p99 {p99 / run['latency_floor_ms']['p99']:.1f}x rtt p99"),
+            (f"{label}: missed ticks", f"{run['missed_ticks']}", f"{run['goal_missed_ticks']}",
+             "", f"{run['catch_up_ticks']} caught up"),
+        ]
     widths = [max(len(row[i]) for row in rows) for i in range(len(rows[0]))]
     lines = ["  ".join(cell.ljust(width) for cell, width in zip(row, widths, strict=True))
              .rstrip() for row in rows]

@@ -50,14 +50,16 @@ def test_quick_bench_writes_the_documented_json(tmp_path):
     assert offline["samples"] == 8000 and _number(offline["ticks_per_s"])
     assert offline["speedup_over_floor"] == pytest.approx(
         offline["floor"]["run_s"]["median"] / offline["run_s"]["median"])
-    for variant in ("executor", "hot_path"):
+    for variant in ("executor", "hot_path", "paced"):
         pingpong = document["pingpong"][variant]
         assert pingpong["round_trips"] > 0 and pingpong["hops_per_round_trip"] == 2
         assert pingpong["rtt_us"]["p50"] <= pingpong["rtt_us"]["p99"] <= pingpong["rtt_us"]["max"]
+    paced = document["pingpong"]["paced"]
+    assert paced["period_s"] == 0.001 and paced["pings"] == paced["round_trips"] + paced["lost"]
     lockstep = document["lockstep"]
     for key in ("no_recording", "recording"):
         _spread(lockstep[key]["real_time_factor"])
-    best = max(p["round_trips_per_s"] for p in document["pingpong"].values())
+    best = max(document["pingpong"][v]["round_trips_per_s"] for v in ("executor", "hot_path"))
     assert lockstep["ceiling_real_time_factor"] == pytest.approx(best / 1000.0)
     _spread(document["startup"]["startup_s"])
     realtime = document["realtime"]

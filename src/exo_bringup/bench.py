@@ -9,7 +9,8 @@
   trip of two hops);
 * start-up: process start to connected graph, over every graph run;
 * realtime graph: achieved rate, state-to-command latency (against the
-  ping-pong's round-trip time, its floor), ticks without a fresh command.
+  round-trip time of a ping-pong paced at 1 kHz, its floor), ticks without a
+  fresh command; a second run under SCHED_FIFO where that is permitted.
 
 The document (``--out FILE``) is JSON with the layout :data:`SCHEMA`; the
 table goes to stdout and one progress line per measurement to stderr.
@@ -30,6 +31,7 @@ SCHEMA = "exo-bench/1"
 SCENARIO = "paper_nominal"
 CONTROLLER = "pd_adrc"
 FIFO_PRIORITY = 50  # the second realtime run's --rt-priority
+PACED_PERIOD = 0.001  # s between pings of the paced ping-pong: the plant's dt
 GOALS = {"offline_run_s": 0.05, "lockstep_real_time_factor": 5.0,
          "realtime_latency_p99_ms": 0.3, "realtime_missed_ticks": 0, "startup_s": 2.0}
 
@@ -117,6 +119,11 @@ def bench_pingpong(plan: Plan, say) -> dict:
         results[figures["variant"]] = figures
         say(f"ping-pong ({figures['variant']}): {figures['round_trips_per_s']:,.0f} round "
             f"trips/s, p50 {figures['rtt_us']['p50']:.0f} us")
+    # one ping per period, as the realtime plant publishes: the floor of its latency
+    paced = measure(plan.pingpong_seconds, True, period=PACED_PERIOD)
+    results["paced"] = paced
+    say(f"ping-pong (paced at {PACED_PERIOD * 1e3:g} ms): rtt p50/p99 "
+        f"{paced['rtt_us']['p50']:.0f}/{paced['rtt_us']['p99']:.0f} us, {paced['late']} late")
     return results
 
 
@@ -143,7 +150,7 @@ def bench_graph(plan: Plan, pingpong: dict, say, workdir: Path) -> tuple[dict, d
         key = "recording" if recording else "no_recording"
         lockstep[key] = {"real_time_factor": _spread(rates)}
         say(f"lockstep, {key.replace('_', ' ')}: {statistics.median(rates):.2f}x real time")
-    best = max(v["round_trips_per_s"] for v in pingpong.values())
+    best = max(pingpong[v]["round_trips_per_s"] for v in ("executor", "hot_path"))
     ceiling = best / samples_per_sim_s  # one sample = one round trip of two hops
     rate = lockstep["no_recording"]["real_time_factor"]["median"]
     lockstep.update({
@@ -154,7 +161,7 @@ def bench_graph(plan: Plan, pingpong: dict, say, workdir: Path) -> tuple[dict, d
         "fraction_of_ceiling_recording":
             lockstep["recording"]["real_time_factor"]["median"] / ceiling})
 
-    rtt_ms = {k: v / 1e3 for k, v in pingpong["hot_path"]["rtt_us"].items()}
+    rtt_ms = {k: v / 1e3 for k, v in pingpong["paced"]["rtt_us"].items()}
     realtime = _realtime(scenario, plan, workdir / "realtime", None, rtt_ms, startups, say)
     if os.geteuid() == 0:  # SCHED_FIFO needs root (or CAP_SYS_NICE, not checked here)
         realtime["sched_fifo"] = _realtime(scenario, plan, workdir / "realtime_fifo",
@@ -193,7 +200,8 @@ def _realtime(scenario, plan: Plan, out: Path, priority: int | None, rtt_ms: dic
         "goal_missed_ticks": GOALS["realtime_missed_ticks"],
         "meets_goal": (t["latency_ms"]["p99"] <= GOALS["realtime_latency_p99_ms"]
                        and missed <= GOALS["realtime_missed_ticks"]),
-        "latency_floor_ms": rtt_ms,  # state out and command back: one round trip
+        # state out and command back: one round trip at the plant's pace
+        "latency_floor_ms": rtt_ms,
     }
 
 
@@ -227,6 +235,9 @@ def table(document: dict) -> str:
          "", "", ""),
         ("ping-pong round trips/s (hot path)", f"{pp['hot_path']['round_trips_per_s']:,.0f}",
          "", "", ""),
+        ("ping-pong paced at 1 kHz: rtt p50/p99, ms",
+         f"{pp['paced']['rtt_us']['p50'] / 1e3:.3f}/{pp['paced']['rtt_us']['p99'] / 1e3:.3f}",
+         "", "", f"{pp['paced']['late']} of {pp['paced']['pings']} late"),
         ("lockstep real-time factor", f"{rtf:.2f}", f">= {ls['goal_real_time_factor']:g}",
          f"ceiling {ls['ceiling_real_time_factor']:.2f}",
          f"{ls['fraction_of_ceiling']:.0%} of ceiling"),

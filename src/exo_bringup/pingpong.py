@@ -9,6 +9,9 @@ per second, whatever the nodes do with the messages.
 Two variants: ``executor`` (rclpy's SingleThreadedExecutor in both processes,
 the way most rclpy code is written) and ``hot_path`` (both served by
 :class:`exo_common.ros.HotPath`, the wait loop the plant and the controller use).
+With a ``period`` the pings are not sent back to back but one per period from a
+HotPath timer, as the realtime plant sends its samples: the round-trip times
+are then the floor of the realtime state-to-command latency, wake-ups included.
 
 ``python -m exo_bringup.pingpong [--hot-path]`` is the echo process.
 """
@@ -68,15 +71,17 @@ def echo_main(argv=None) -> int:
     return run_node(lambda: _echo_node(args.hot_path), ros_args)
 
 
-def measure(seconds: float, hot_path: bool, warmup: float = 0.5) -> dict:
-    """Round trips per second and round-trip times over ``seconds`` after a warm-up."""
+def measure(seconds: float, hot_path: bool, warmup: float = 0.5,
+            period: float | None = None) -> dict:
+    """Round trips per second and round-trip times over ``seconds`` after a warm-up;
+    with ``period`` (hot path only), one ping per period and how many came back late."""
     import rclpy
     from rclpy.context import Context
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.signals import SignalHandlerOptions
     from sensor_msgs.msg import JointState
 
-    from exo_common.cdr import JointStateEncoder
+    from exo_common.cdr import JointStateEncoder, decode_joint_state
     from exo_common.ros import COMMAND_QOS, STATE_QOS, HotPath, hot_publisher
 
     from .domain import lease_domain
@@ -114,7 +119,28 @@ def measure(seconds: float, hot_path: bool, warmup: float = 0.5) -> dict:
                 sent[0] = time.perf_counter()
                 ping.publish(payload)
 
-            if hot_path:
+            encoder = JointStateEncoder()
+            paced_sent: dict[int, float] = {}
+
+            def on_paced_pong(data):
+                now = time.perf_counter()
+                sequence = decode_joint_state(data)[0]
+                if window["start"] <= paced_sent[sequence] < window["end"]:
+                    times.append(now - paced_sent[sequence])
+
+            def on_period():
+                now = time.perf_counter()
+                if now >= window["end"] + 0.1:
+                    context.try_shutdown()
+                    return
+                sequence = len(paced_sent)
+                paced_sent[sequence] = now
+                ping.publish(encoder.encode(sequence, 0, (0.1, 0.2), (0.3, 0.4), (5.0, 6.0)))
+
+            if period is not None:
+                loop = HotPath(node)
+                loop.subscribe(JointState, PONG, on_paced_pong, COMMAND_QOS)
+            elif hot_path:
                 loop = HotPath(node)
                 loop.subscribe(JointState, PONG, on_pong, COMMAND_QOS)
             else:
@@ -132,8 +158,11 @@ def measure(seconds: float, hot_path: bool, warmup: float = 0.5) -> dict:
             time.sleep(0.5)  # both ends have matched both topics (discovery is not symmetric)
             begin = time.perf_counter()
             window["start"], window["end"] = begin + warmup, begin + warmup + seconds
-            sent[0] = time.perf_counter()
-            ping.publish(payload)
+            if period is not None:
+                loop.timer(period, on_period)
+            else:
+                sent[0] = time.perf_counter()
+                ping.publish(payload)
             if hot_path:
                 stopper = threading.Timer(warmup + seconds + 5.0, context.try_shutdown)
                 stopper.start()
@@ -159,9 +188,16 @@ def measure(seconds: float, hot_path: bool, warmup: float = 0.5) -> dict:
         lease.release()
     if not times:
         raise PingPongError("no round trip completed")
-    return {"variant": "hot_path" if hot_path else "executor",
-            "round_trips_per_s": len(times) / sum(times), "round_trips": len(times),
-            "rtt_us": _percentiles_us(times), "hops_per_round_trip": HOPS_PER_ROUND_TRIP}
+    figures = {"variant": "hot_path" if hot_path else "executor",
+               "round_trips_per_s": len(times) / sum(times), "round_trips": len(times),
+               "rtt_us": _percentiles_us(times), "hops_per_round_trip": HOPS_PER_ROUND_TRIP}
+    if period is not None:
+        sent_in_window = sum(1 for t in paced_sent.values()
+                             if window["start"] <= t < window["end"])
+        figures.update(variant="paced", period_s=period, pings=sent_in_window,
+                       lost=sent_in_window - len(times),
+                       late=sum(1 for t in times if t > period))
+    return figures
 
 
 if __name__ == "__main__":

@@ -1,9 +1,11 @@
 """Where the lockstep graph's time goes: py-spy on the plant and the controller.
 
 Starts a lockstep ``exo run`` of paper_nominal, samples both processes with
-py-spy (idle time included, so waiting shows as waiting) for ``--seconds``
-after a warm-up, and prints the frames that hold the most samples, by their own
-time and inclusive. Needs py-spy (in requirements.txt) and ptrace rights (root
+py-spy for ``--seconds`` after a warm-up, and prints the frames that hold the
+most samples, by their own time and inclusive. py-spy leaves out threads it sees
+as idle (the executor thread waiting), but not the 1 kHz loop blocked in rcl's
+wait: that shows as the wait line of ``HotPath.spin``, so waiting for the other
+process is visible. Needs py-spy (in requirements.txt) and ptrace rights (root
 here). Usage: python benchmarks/profile_graph.py [--seconds 5] [--top 12]
 """
 from __future__ import annotations
@@ -34,12 +36,13 @@ def read_raw(path: Path) -> tuple[int, collections.Counter, collections.Counter]
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--seconds", type=float, default=5.0)
+    parser.add_argument("--seconds", type=int, default=5)
     parser.add_argument("--top", type=int, default=12)
     args = parser.parse_args()
     py_spy = Path(sys.executable).with_name("py-spy")
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp)
+        # long enough in sim time that the run outlasts the sampling at up to 10x real time
         run = subprocess.Popen([sys.executable, "-m", "exo_bringup", "run", "--scenario",
                                 "paper_nominal", "--duration", str(10 * args.seconds + 10),
                                 "--out", str(out / "run")], stdout=subprocess.DEVNULL,
@@ -55,18 +58,28 @@ def main() -> None:
                         pids[node] = found[0]
                 time.sleep(0.2)
             time.sleep(3.0)  # start-up done, the run under way
-            spies = [subprocess.Popen([str(py_spy), "record", "-p", pid, "-d",
-                                       str(int(args.seconds)), "-r", "250", "-f", "raw",
-                                       "--nonblocking", "-o", str(out / f"{node}.txt")],
-                                      stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-                     for node, pid in pids.items()]
-            for spy in spies:
-                spy.wait()
+            if len(pids) < len(NODES):
+                raise SystemExit(f"error: found only {sorted(pids)} of {NODES} running")
+            spies = {node: subprocess.Popen([str(py_spy), "record", "-p", pid, "-d",
+                                             str(args.seconds), "-r", "250", "-f", "raw",
+                                             "--nonblocking",
+                                             "-o", str(out / f"{node}.txt")],
+                                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                                            text=True)
+                     for node, pid in pids.items()}
+            for node, spy in spies.items():
+                _, err = spy.communicate()
+                if spy.returncode != 0 or not (out / f"{node}.txt").exists():
+                    raise SystemExit(f"error: py-spy on {node} failed (status "
+                                     f"{spy.returncode}): {err.strip()[-300:]}")
         finally:
             run.terminate()
             run.wait()
         for node in pids:
             total, own, inclusive = read_raw(out / f"{node}.txt")
+            if not total:
+                print(f"== {node}: no samples")
+                continue
             print(f"== {node}: {total} samples over {args.seconds:g} s")
             for frame, n in own.most_common(args.top):
                 print(f"  own {n / total:6.1%}  {frame}")

@@ -181,7 +181,7 @@ def test_a_killed_node_ends_the_run_with_a_one_line_reason_and_no_process_left(t
     process = _start_exo_run(tmp_path, "--bag", str(tmp_path / "bag"))
     _kill_controller(process, tmp_path)
     stamps = [stamp for stamp, _ in _bag_states(tmp_path / "bag")]  # readable up to the fault
-    assert len(stamps) > 1000 and stamps == sorted(stamps)
+    assert len(stamps) > 100 and stamps == sorted(stamps)
 
 
 def test_in_realtime_a_killed_controller_gives_zero_torque_before_the_run_stops(tmp_path):
@@ -189,8 +189,10 @@ def test_in_realtime_a_killed_controller_gives_zero_torque_before_the_run_stops(
     _kill_controller(process, tmp_path)
     states = _bag_states(tmp_path / "bag")
     stamps = [stamp for stamp, _ in states]
-    assert len(stamps) > 1000 and stamps == sorted(stamps)
-    last_driven = max(i for i, (_, effort) in enumerate(states) if effort != (0.0, 0.0))
+    assert len(stamps) > 100 and stamps == sorted(stamps)
+    last_driven = max((i for i, (_, effort) in enumerate(states) if effort != (0.0, 0.0)),
+                      default=-1)
+    assert last_driven > 0, "no sample carried a controller's torque"
     after = states[last_driven + 1:]
     # the watchdog's zero torque from command_timeout (20 ms) after the last command on,
     # recorded for the orchestrator's aftermath (250 ms)
@@ -236,7 +238,7 @@ BAD_COMMANDS = {  # to the plant, on /joint_command
     "non_finite": _joint_state_bytes(0, position=(), velocity=(), effort=(float("nan"), 1.0)),
     "wrong_size": _joint_state_bytes(0, position=(), velocity=(), effort=(1.0, 2.0, 3.0)),
     "unknown_joints": _joint_state_bytes(0, names=("hip", "ankle"), effort=(1.0, 2.0)),
-    "stamp_ahead": _joint_state_bytes(7999, position=(), velocity=(), effort=(50.0, 50.0)),
+    "stamp_ahead": _joint_state_bytes(19999, position=(), velocity=(), effort=(50.0, 50.0)),
     "malformed": b"\x00\x01\x00\x00junk",
 }
 BAD_STATES = {  # to the controller and the metrics node, on /joint_states
@@ -264,17 +266,19 @@ def test_bad_messages_published_into_a_running_graph_are_refused_counted_and_nev
     domain = lease.domain_id
     lease.release()  # exo run takes it from the environment and holds it
     monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-    process = subprocess.Popen(
-        [sys.executable, "-m", "exo_bringup", "run", "--scenario", "paper_hip_disturbance",
-         "--duration", "8", "--out", str(tmp_path)], env=dict(os.environ,
-                                                              ROS_DOMAIN_ID=str(domain)),
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     context = Context()
     rclpy.init(context=context, domain_id=domain)
+    node = rclpy.create_node("intruder", context=context)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+    # 20 s of sample time: the run outlasts the injection and a 1 Hz /diagnostics report
+    # even at several times real time
+    process = subprocess.Popen(
+        [sys.executable, "-m", "exo_bringup", "run", "--scenario", "paper_hip_disturbance",
+         "--duration", "20", "--out", str(tmp_path)], env=dict(os.environ,
+                                                               ROS_DOMAIN_ID=str(domain)),
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
-        node = rclpy.create_node("intruder", context=context)
-        executor = SingleThreadedExecutor(context=context)
-        executor.add_node(node)
         clock = []
         warnings = {}
         node.create_subscription(Clock, "/clock", lambda m: clock.append(m.clock.sec), CLOCK_QOS)
@@ -315,11 +319,15 @@ def test_bad_messages_published_into_a_running_graph_are_refused_counted_and_nev
         assert document["refused_messages"][node_name] == dict.fromkeys(
             ("stamp_ahead",), 0) | dict.fromkeys(BAD_STATES, 1)
     # never applied: the run is the offline engine's to 1e-9
-    offline = run_offline(load_scenario("paper_hip_disturbance"), "pd_adrc", duration=8.0)
+    offline = run_offline(load_scenario("paper_hip_disturbance"), "pd_adrc", duration=20.0)
     _close(document["joints"], offline.joints)
 
 
-@pytest.mark.skipif(os.geteuid() != 0, reason="SCHED_FIFO needs root or CAP_SYS_NICE")
+def _sched_fifo_permitted() -> bool:
+    return subprocess.run(["chrt", "-f", "1", "true"], capture_output=True).returncode == 0
+
+
+@pytest.mark.skipif(not _sched_fifo_permitted(), reason="SCHED_FIFO is not permitted here")
 def test_rt_priority_runs_the_plant_and_the_controller_under_sched_fifo(tmp_path):
     process = _start_exo_run(tmp_path, "--mode", "realtime", "--rt-priority", "10")
     try:

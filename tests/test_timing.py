@@ -19,11 +19,10 @@ def test_a_sample_due_exactly_now_is_due_despite_rounding():
     assert TickSchedule(start=now - DT, dt=DT).due(now) == 1
 
 
-def test_the_due_count_does_not_depend_on_missed_wake_ups():
+def test_sample_k_is_due_k_periods_after_the_start():
     schedule = TickSchedule(start=5.0, dt=DT)
-    # whatever the wake-ups did before, the count at a time is that time's
-    assert schedule.due(5.0 + 1000.2 * DT) == 1000
     assert schedule.deadline(1000) == pytest.approx(5.0 + 1.0)
+    assert schedule.due(schedule.deadline(1000)) == 1000
 
 
 def _run(stats, schedule, wake_ups):

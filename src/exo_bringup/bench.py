@@ -52,6 +52,10 @@ QUICK = Plan(offline_repeats=5, floor_repeats=1, graph_duration=3.0, graph_repea
              realtime_duration=3.0, pingpong_seconds=2.0)
 
 
+def _ms(value: float | None) -> str:
+    return "-" if value is None else f"{value:.3f}"
+
+
 def _spread(values: list[float]) -> dict[str, float]:
     return {"median": statistics.median(values), "min": min(values), "max": max(values),
             "values": values}
@@ -98,7 +102,8 @@ def bench_offline(plan: Plan, say) -> dict:
     samples = result.samples
     floor_walls = [run_numpy_floor(scenario)[1] for _ in range(plan.floor_repeats)]
     run_s, floor_s = statistics.median(walls), statistics.median(floor_walls)
-    say(f"offline: {run_s * 1e3:.1f} ms per 8 s run; numpy floor {floor_s * 1e3:.0f} ms")
+    say(f"offline: {run_s * 1e3:.1f} ms per {result.duration:g} s run; numpy floor "
+        f"{floor_s * 1e3:.0f} ms")
     return {"scenario": SCENARIO, "controller": CONTROLLER, "duration_s": result.duration,
             "samples": samples, "repeats": plan.offline_repeats,
             "run_s": _spread(walls), "run_with_setup_s": _spread(totals),
@@ -129,7 +134,7 @@ def bench_pingpong(plan: Plan, say) -> dict:
 
 def bench_graph(plan: Plan, pingpong: dict, say, workdir: Path) -> tuple[dict, dict, dict]:
     """(lockstep, startup, realtime) sections."""
-    from .orchestrator import RunRequest, run_graph
+    from .orchestrator import GraphError, RunRequest, run_graph
     from .scenario import load_scenario
 
     scenario = load_scenario(SCENARIO)
@@ -146,7 +151,8 @@ def bench_graph(plan: Plan, pingpong: dict, say, workdir: Path) -> tuple[dict, d
             rates.append(document["timing"]["real_time_factor"])
             startups.append(document["timing"]["startup_s"])
             if document["lost_samples"]:
-                raise RuntimeError(f"exo_metrics lost {document['lost_samples']} samples")
+                raise GraphError(f"lockstep run: exo_metrics lost {document['lost_samples']} "
+                                 "samples; the figures would not be of a whole run")
         key = "recording" if recording else "no_recording"
         lockstep[key] = {"real_time_factor": _spread(rates)}
         say(f"lockstep, {key.replace('_', ' ')}: {statistics.median(rates):.2f}x real time")
@@ -163,11 +169,12 @@ def bench_graph(plan: Plan, pingpong: dict, say, workdir: Path) -> tuple[dict, d
 
     rtt_ms = {k: v / 1e3 for k, v in pingpong["paced"]["rtt_us"].items()}
     realtime = _realtime(scenario, plan, workdir / "realtime", None, rtt_ms, startups, say)
-    if os.geteuid() == 0:  # SCHED_FIFO needs root (or CAP_SYS_NICE, not checked here)
+    try:
         realtime["sched_fifo"] = _realtime(scenario, plan, workdir / "realtime_fifo",
                                            FIFO_PRIORITY, rtt_ms, startups, say)
-    else:
-        realtime["sched_fifo"] = None
+    except GraphError as err:  # not permitted here (needs root or CAP_SYS_NICE)
+        realtime["sched_fifo"] = {"realtime_priority": FIFO_PRIORITY, "refused": str(err)}
+        say(f"realtime (SCHED_FIFO {FIFO_PRIORITY}): refused: {err}")
     startup = {"runs": len(startups), "startup_s": _spread(startups),
                "goal_s": GOALS["startup_s"],
                "meets_goal": statistics.median(startups) <= GOALS["startup_s"]}
@@ -184,9 +191,9 @@ def _realtime(scenario, plan: Plan, out: Path, priority: int | None, rtt_ms: dic
     startups.append(document["timing"]["startup_s"])
     t = document["timing"]
     missed = t["stale_command_ticks"]
+    p99 = t["latency_ms"]["p99"]
     say(f"realtime{'' if priority is None else f' (SCHED_FIFO {priority})'}: "
-        f"{t['achieved_rate_hz']:.1f} Hz, latency p99 {t['latency_ms']['p99']:.3f} ms, "
-        f"{missed} missed ticks")
+        f"{t['achieved_rate_hz']:.1f} Hz, latency p99 {_ms(p99)} ms, {missed} missed ticks")
     return {
         "scenario": SCENARIO, "controller": CONTROLLER, "duration_s": plan.realtime_duration,
         "recording": False, "realtime_priority": priority,
@@ -198,7 +205,7 @@ def _realtime(scenario, plan: Plan, out: Path, priority: int | None, rtt_ms: dic
         "lost_samples": document["lost_samples"],
         "goal_latency_p99_ms": GOALS["realtime_latency_p99_ms"],
         "goal_missed_ticks": GOALS["realtime_missed_ticks"],
-        "meets_goal": (t["latency_ms"]["p99"] <= GOALS["realtime_latency_p99_ms"]
+        "meets_goal": (p99 is not None and p99 <= GOALS["realtime_latency_p99_ms"]
                        and missed <= GOALS["realtime_missed_ticks"]),
         # state out and command back: one round trip at the plant's pace
         "latency_floor_ms": rtt_ms,
@@ -226,7 +233,8 @@ def table(document: dict) -> str:
     rtf_bag = ls["recording"]["real_time_factor"]["median"]
     rows = [
         ("figure", "ours", "goal", "floor / ceiling", "ratio"),
-        ("offline 8 s run, s", f"{off['run_s']['median']:.4f}", f"<= {off['goal_run_s']:g}",
+        (f"offline {off['duration_s']:g} s run, s", f"{off['run_s']['median']:.4f}",
+         f"<= {off['goal_run_s']:g}",
          f"numpy {off['floor']['run_s']['median']:.3f}",
          f"{off['speedup_over_floor']:.1f}x faster"),
         ("offline ticks/s", f"{off['ticks_per_s']:,.0f}", "",
@@ -249,16 +257,18 @@ def table(document: dict) -> str:
     ]
     for label, run in (("realtime", rt), (f"realtime, SCHED_FIFO {FIFO_PRIORITY}",
                                            rt["sched_fifo"])):
-        if run is None:
+        if "refused" in run:
+            rows.append((f"{label}", "refused", "", "", ""))
             continue
-        p99 = run["latency_ms"]["p99"]
+        latency, floor = run["latency_ms"], run["latency_floor_ms"]
+        ratio = (f"p99 {latency['p99'] / floor['p99']:.1f}x rtt p99"
+                 if latency["p99"] is not None else "")
         rows += [
             (f"{label}: rate, Hz", f"{run['achieved_rate_hz']:.1f}", "1000", "", ""),
             (f"{label}: latency p50/p99/max, ms",
-             f"{run['latency_ms']['p50']:.3f}/{p99:.3f}/{run['latency_ms']['max']:.3f}",
+             f"{_ms(latency['p50'])}/{_ms(latency['p99'])}/{_ms(latency['max'])}",
              f"p99 <= {run['goal_latency_p99_ms']:g}",
-             f"rtt {run['latency_floor_ms']['p50']:.3f}/{run['latency_floor_ms']['p99']:.3f}",
-             f"p99 {p99 / run['latency_floor_ms']['p99']:.1f}x rtt p99"),
+             f"rtt {_ms(floor['p50'])}/{_ms(floor['p99'])}", ratio),
             (f"{label}: missed ticks", f"{run['missed_ticks']}", f"{run['goal_missed_ticks']}",
              "", f"{run['catch_up_ticks']} caught up"),
         ]

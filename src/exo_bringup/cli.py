@@ -342,12 +342,13 @@ def _scenarios(_args) -> int:
 
 def _bench(args) -> int:
     from . import bench
+    from .domain import DomainError
     from .orchestrator import GraphError
     from .pingpong import PingPongError
 
     try:
         return bench.main(args.quick, args.out)
-    except (GraphError, PingPongError) as err:
+    except (GraphError, PingPongError, DomainError) as err:
         print(f"exo: error: {err}", file=sys.stderr)
         return 1
 

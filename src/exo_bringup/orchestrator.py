@@ -31,6 +31,7 @@ from pathlib import Path
 
 import yaml
 
+from exo_common.realtime import RT_PRIORITY_ENV
 from exo_common.stamps import dt_to_ns
 from exo_trajectory.limits import check_limits
 
@@ -127,15 +128,6 @@ class _Child:
         self._log.close()
 
 
-def _set_fifo(child: _Child, priority: int) -> None:
-    try:
-        os.sched_setscheduler(child.process.pid, os.SCHED_FIFO, os.sched_param(priority))
-    except PermissionError:
-        raise GraphError(f"--rt-priority {priority}: SCHED_FIFO for {child.name} was refused "
-                         "(needs root or CAP_SYS_NICE, and a real-time budget: "
-                         "kernel.sched_rt_runtime_us)") from None
-
-
 def stop_children(children: list[_Child]) -> None:
     """SIGINT every child, then SIGTERM, then SIGKILL, until none is left."""
     for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGKILL):
@@ -200,6 +192,8 @@ class _GraphRun:
         self.samples = int(round(self.duration / self.dt))
         check_switches(request.switches, self.dt, self.samples)
         self.children: list[_Child] = []
+        self.started = False  # the plant has accepted ~/start
+        self.failed: str | None = None  # the child whose exit ended the run
         self.recorder = None
         self.node = None
         self.executor = None
@@ -216,11 +210,12 @@ class _GraphRun:
             env = dict(os.environ, PYTHONUNBUFFERED="1", **ros_env)
             self.launched = time.perf_counter()
             for name, module in NODE_MODULES:
-                child = _Child(name, module, [*scenario.files, run_file], env, out / "logs")
-                self.children.append(child)
+                child_env = env
                 if request.realtime_priority is not None and name in CRITICAL_PATH:
-                    # set before the child starts its threads: each inherits the policy
-                    _set_fifo(child, request.realtime_priority)
+                    # the child takes it before rclpy starts threads: they all inherit it
+                    child_env = dict(env, **{RT_PRIORITY_ENV: str(request.realtime_priority)})
+                self.children.append(_Child(name, module, [*scenario.files, run_file],
+                                            child_env, out / "logs"))
             self.context = Context()
             # This process joins the same domain, localhost only, with the same Fast DDS
             # profile: the variables are set while the run lasts (Fast DDS reads them when
@@ -255,20 +250,24 @@ class _GraphRun:
             self.lease.release()
 
     def record_aftermath(self) -> None:
-        """Realtime, a node has failed: record the others for AFTERMATH_S more of the
-        plant's sample time (at most AFTERMATH_WALL_S of wall time), unchecked."""
-        if self.request.mode != "realtime" or self.recorder is None:
+        """Realtime, a node other than the plant failed while running: record the others
+        for AFTERMATH_S more of the plant's sample time (at most AFTERMATH_WALL_S of wall
+        time), unchecked. Nothing here may replace the error being reported."""
+        if (self.request.mode != "realtime" or self.recorder is None or not self.started
+                or self.failed in (None, "exo_plant")):
             return
-        until_ns = self.clock_ns + int(AFTERMATH_S * 1e9)
-        deadline = time.perf_counter() + AFTERMATH_WALL_S
-        while self.clock_ns < until_ns and time.perf_counter() < deadline:
-            self.executor.spin_once(timeout_sec=0.01)
-            self.recorder.drain()
+        with contextlib.suppress(Exception):
+            until_ns = self.clock_ns + int(AFTERMATH_S * 1e9)
+            deadline = time.perf_counter() + AFTERMATH_WALL_S
+            while self.clock_ns < until_ns and time.perf_counter() < deadline:
+                self.executor.spin_once(timeout_sec=0.01)
+                self.recorder.drain()
 
     def check_children(self) -> None:
         for child in self.children:
             reason = child.failure()
             if reason:
+                self.failed = child.name
                 raise GraphError(reason)
 
     def spin(self, timeout: float = 0.01) -> None:
@@ -327,6 +326,7 @@ class _GraphRun:
         self._wait_connected()
         connected = time.perf_counter()
         self._start()
+        self.started = True
         started = time.perf_counter()
         finished, summary, switches = self._run_to_end(started)
         timing = json.loads(self.trigger(self.timing_client).message)

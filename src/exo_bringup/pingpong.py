@@ -22,6 +22,7 @@ import math
 import os
 import subprocess
 import sys
+import tempfile
 import threading
 import time
 
@@ -87,7 +88,10 @@ def measure(seconds: float, hot_path: bool, warmup: float = 0.5,
     from .domain import lease_domain
     from .orchestrator import environment, ros_environment
 
+    if period is not None and not hot_path:
+        raise ValueError("a paced ping-pong runs on the hot path: hot_path=True")
     payload = JointStateEncoder().encode(1, 2, (0.1, 0.2), (0.3, 0.4), (5.0, 6.0))
+    echo_log = tempfile.TemporaryFile("w+")
     lease = lease_domain()
     ros_env = ros_environment(lease.domain_id)
     child = None
@@ -98,7 +102,7 @@ def measure(seconds: float, hot_path: bool, warmup: float = 0.5,
             command = [sys.executable, "-m", "exo_bringup.pingpong"]
             child = subprocess.Popen(command + (["--hot-path"] if hot_path else []),
                                      env=dict(os.environ), stdout=subprocess.DEVNULL,
-                                     stderr=subprocess.PIPE, text=True)
+                                     stderr=echo_log)
             rclpy.init(context=context, domain_id=lease.domain_id,
                        signal_handler_options=SignalHandlerOptions.NO)
             node = rclpy.create_node("exo_bench_ping", context=context)
@@ -150,8 +154,10 @@ def measure(seconds: float, hot_path: bool, warmup: float = 0.5,
             while ping.get_subscription_count() < 1 or node.count_publishers(PONG) < 1:
                 executor.spin_once(timeout_sec=0.05)
                 if child.poll() is not None:
+                    echo_log.seek(0)
+                    last = (echo_log.read().strip().splitlines() or ["no output"])[-1]
                     raise PingPongError(f"the echo process exited with status "
-                                        f"{child.returncode}: {child.stderr.read().strip()}")
+                                        f"{child.returncode}: {last}")
                 if time.monotonic() > deadline:
                     raise PingPongError(f"the echo process never connected within "
                                         f"{CONNECT_TIMEOUT:g} s")
@@ -185,13 +191,15 @@ def measure(seconds: float, hot_path: bool, warmup: float = 0.5,
             except subprocess.TimeoutExpired:
                 child.kill()
                 child.wait()
+        echo_log.close()
         lease.release()
     if not times:
         raise PingPongError("no round trip completed")
-    figures = {"variant": "hot_path" if hot_path else "executor",
-               "round_trips_per_s": len(times) / sum(times), "round_trips": len(times),
+    figures = {"variant": "hot_path" if hot_path else "executor", "round_trips": len(times),
                "rtt_us": _percentiles_us(times), "hops_per_round_trip": HOPS_PER_ROUND_TRIP}
-    if period is not None:
+    if period is None:  # back to back: the rate is what the transport allows
+        figures["round_trips_per_s"] = len(times) / sum(times)
+    else:
         sent_in_window = sum(1 for t in paced_sent.values()
                              if window["start"] <= t < window["end"])
         figures.update(variant="paced", period_s=period, pings=sent_in_window,

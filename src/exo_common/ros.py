@@ -29,6 +29,7 @@ from rclpy.exceptions import (
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
 from .params import ParameterError, ParamSpec
+from .realtime import take_rt_priority
 from .stamps import sample_index
 
 _ROS_TYPES = {"double": ParameterType.PARAMETER_DOUBLE,
@@ -262,7 +263,8 @@ def run_node(make_node, args=None) -> int:
     """Create a node and serve it until shutdown; the exit status is returned.
 
     A refused start prints one line and gives 2; :class:`StopNode` from a
-    callback prints its reason and gives its code. The executor runs in a
+    callback prints its reason and gives its code. With ``EXO_RT_PRIORITY=N`` in
+    the environment the process first takes SCHED_FIFO priority N. The executor runs in a
     second thread; the main thread serves the node's ``hot_path`` if it has one.
     SIGINT and SIGTERM shut the context down, which ends both loops, and the
     node is destroyed only after the executor thread has left.
@@ -274,6 +276,10 @@ def run_node(make_node, args=None) -> int:
     from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
     from rclpy.signals import SignalHandlerOptions
 
+    refused = take_rt_priority()
+    if refused:
+        print(f"error: {refused}", file=sys.stderr)
+        return START_REFUSED
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     for signum in (signal.SIGINT, signal.SIGTERM):
         signal.signal(signum, lambda *_: rclpy.try_shutdown())

@@ -18,7 +18,7 @@ Both share
     C11 = -h q2',  C12 = -h (q1' + q2'),  C21 = h q1',  C22 = 0,   h = m2 L1 r2 sin(q2)
     G1  = (m1 r1 + m2 L1) g sin(q1) + m2 g r2 sin(q1 + q2)
 
-The numpy methods are the stable public API; :meth:`ExoskeletonModel.accel`
+The numpy methods are the stable public API; :attr:`ExoskeletonModel.accel`
 is the scalar fast path the 1 kHz loop uses (same arithmetic, no arrays).
 """
 from __future__ import annotations

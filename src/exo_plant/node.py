@@ -16,13 +16,14 @@ sample's time and waits for ``~/resume``: the orchestrator changes parameters
 there, so a change lands exactly on that sample.
 
 ``realtime``: a 1 kHz wall-clock timer integrates with the latest command held
-and publishes. Sample k is due k dt after the first tick on the monotonic clock:
-a wake-up that comes after a missed period integrates and publishes every sample
-that is due, so sample time stays locked to wall time. The node measures tick
+and publishes. Sample 1 is due at the first tick and sample k (k - 1) dt later on
+the monotonic clock: a wake-up that comes after a missed period integrates and
+publishes every sample that is due, so sample time stays locked to wall time
+(more than 1 s behind, the node ends with an error). The node measures tick
 gaps, lateness, state-to-command latency, commands that came after their tick
 and ticks that had no fresh command. A watchdog cuts the torque to zero from the
 first tick after ``command_timeout`` without a fresh command (safe torque off),
-and counts those ticks.
+and counts those ticks; it judges each sample at its due time.
 
 Commands that are malformed, for unknown joints, of the wrong size, non-finite
 or stamped before the newest one are refused, counted and never applied; the
@@ -74,6 +75,10 @@ from exo_trajectory.messages import ReferenceReader
 from .params import PLANT_NODE_PARAM_SPECS
 from .simulator import JOINTS, PlantConfig, PlantSimulator
 from .timing import TickSchedule, TimingStats
+
+# realtime: a plant this far behind its schedule (a stopped or starved process) ends the
+# run instead of publishing the whole gap in one burst
+MAX_LAG_S = 1.0
 
 
 class PlantNode(Node):
@@ -285,26 +290,37 @@ class PlantNode(Node):
                 self._schedule = TickSchedule(now - self.config.dt, self.config.dt)
                 self._last_command_time = now
             due = self._schedule.due(now)
+            if (due - self.sim.k) * self.config.dt > MAX_LAG_S:
+                behind = (due - self.sim.k) * self.config.dt
+                self._finish()
+                raise StopNode(1, f"the plant fell {behind:.3f} s behind its realtime schedule "
+                                  f"at t = {self.sim.time:.3f} s (more than {MAX_LAG_S:g} s: "
+                                  "was the process stopped?); ending the run")
             while self.running and self.sim.k < due:
                 self._realtime_step(now)
 
     def _realtime_step(self, now: float) -> None:
         expected = self.sim.k  # the command that answers the sample published last
         index, tau1, tau2 = self._latest_command
-        self.timing.tick(now, self._schedule.deadline(expected + 1), fresh=index == expected)
-        # the watchdog: safe torque off when no command came for command_timeout, or the
-        # newest one answers a sample older than that (a controller that lags)
-        torque_off = (now - self._last_command_time > self.command_timeout_realtime
-                      or (expected - index) * self.config.dt > self.command_timeout_realtime)
+        deadline = self._schedule.deadline(expected + 1)
+        self.timing.tick(now, deadline, fresh=index == expected)
+        # the watchdog, judged at the sample's due time (a caught-up sample gets what it
+        # would have had on time): safe torque off when the newest command came more than
+        # command_timeout before, or answers a sample older than that (a controller that lags)
+        silent = deadline - self._last_command_time > self.command_timeout_realtime
+        lagging = (expected - index) * self.config.dt > self.command_timeout_realtime
+        torque_off = silent or lagging
         if torque_off:
             tau1 = tau2 = 0.0
             self.timing.watchdog_ticks += 1
         if torque_off != self._torque_off:  # logged on a change only, never per tick
             self._torque_off = torque_off
             if torque_off:
+                why = (f"no /joint_command for {deadline - self._last_command_time:.3f} s"
+                       if silent else f"the newest /joint_command answers sample {index}")
                 self.get_logger().warning(
-                    f"safe torque off at t = {self.sim.time:.3f} s: no fresh /joint_command "
-                    f"within command_timeout = {self.command_timeout_realtime:g} s")
+                    f"safe torque off at sample {expected + 1} (t = {self.sim.time:.3f} s): "
+                    f"{why}; command_timeout = {self.command_timeout_realtime:g} s")
             else:
                 self.get_logger().info(f"fresh /joint_command at t = {self.sim.time:.3f} s: "
                                        "torque restored")

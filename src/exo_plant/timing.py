@@ -33,8 +33,8 @@ class TickSchedule:
         self.dt = dt
 
     def due(self, now: float) -> int:
-        """The newest sample whose time has come at ``now`` (to a nanosecond: a sample due
-        exactly now, up to rounding of the clock's seconds, is due)."""
+        """The newest sample whose time has come at ``now`` (to a millionth of a period: a
+        sample due exactly now, up to rounding of the clock's seconds, is due)."""
         return int((now - self.start) / self.dt + 1e-6)
 
     def deadline(self, index: int) -> float:
@@ -109,6 +109,7 @@ class TimingStats:
             # how far the last sample ran behind its due time (it does not add up over a run)
             "sample_clock_lag_s": lateness[-1] / 1e3 if lateness else None,
             "ticks": self.ticks,
+            # between the ticks of consecutive samples (0 within a catch-up)
             "tick_gap_ms": _percentiles(gaps),
             # wake-ups more than 1.5 periods after the one before
             "late_ticks": sum(1 for g in gaps if g > 1.5 * dt * 1e3),

@@ -1,0 +1,28 @@
+"""Real-time scheduling of a node process, asked for through the environment.
+
+The priority has to be taken before rclpy and Fast DDS start their threads, so
+that they inherit it; a ROS parameter is read too late for that. Linux. The
+orchestrator sets ``EXO_RT_PRIORITY`` for the processes of the critical path.
+"""
+from __future__ import annotations
+
+import os
+
+RT_PRIORITY_ENV = "EXO_RT_PRIORITY"
+
+
+def take_rt_priority() -> str | None:
+    """Run this process under SCHED_FIFO if RT_PRIORITY_ENV asks; the reason if refused."""
+    value = os.environ.get(RT_PRIORITY_ENV)
+    if not value:
+        return None
+    try:
+        param = os.sched_param(int(value))
+        # every thread there is already (numpy's BLAS pool starts at import), then the ones
+        # rclpy and Fast DDS start inherit it from this one
+        for thread in os.listdir("/proc/self/task"):
+            os.sched_setscheduler(int(thread), os.SCHED_FIFO, param)
+    except (OSError, ValueError) as err:
+        return (f"{RT_PRIORITY_ENV}={value}: SCHED_FIFO refused ({err}); it needs root or "
+                "CAP_SYS_NICE and a real-time budget (kernel.sched_rt_runtime_us)")
+    return None

@@ -1,0 +1,18 @@
+"""SCHED_FIFO asked for through EXO_RT_PRIORITY (exo_common.realtime)."""
+import os
+
+from exo_common.realtime import RT_PRIORITY_ENV, take_rt_priority
+
+
+def test_without_the_variable_nothing_changes(monkeypatch):
+    monkeypatch.delenv(RT_PRIORITY_ENV, raising=False)
+    before = os.sched_getscheduler(0)
+    assert take_rt_priority() is None
+    assert os.sched_getscheduler(0) == before
+
+
+def test_an_invalid_priority_is_refused_with_the_variable_named(monkeypatch):
+    monkeypatch.setenv(RT_PRIORITY_ENV, "0")  # SCHED_FIFO priorities are 1-99
+    reason = take_rt_priority()
+    assert reason.startswith(f"{RT_PRIORITY_ENV}=0: SCHED_FIFO refused")
+    assert os.sched_getscheduler(0) == os.SCHED_OTHER

@@ -25,6 +25,15 @@ def test_sample_k_is_due_k_periods_after_the_start():
     assert schedule.due(schedule.deadline(1000)) == 1000
 
 
+def test_a_timers_schedule_puts_each_deadline_at_or_before_its_wake_up():
+    origin = 10.0
+    first_tick = origin + 3.4 * DT  # the first wake-up came 0.4 periods late
+    schedule = TickSchedule.for_timer(origin, first_tick, DT)
+    assert schedule.due(first_tick) == 1
+    # the next wake-ups are on time: each finds exactly one more sample due
+    assert [schedule.due(origin + j * DT + 1e-6) for j in (4, 5, 6)] == [2, 3, 4]
+
+
 def _run(stats, schedule, wake_ups):
     """Tick as the plant does: every due sample at each wake-up."""
     k = 0

@@ -16,10 +16,11 @@ sample's time and waits for ``~/resume``: the orchestrator changes parameters
 there, so a change lands exactly on that sample.
 
 ``realtime``: a 1 kHz wall-clock timer integrates with the latest command held
-and publishes. Sample 1 is due at the first tick and sample k (k - 1) dt later on
-the monotonic clock: a wake-up that comes after a missed period integrates and
-publishes every sample that is due, so sample time stays locked to wall time
-(more than 1 s behind, the node ends with an error). The node measures tick
+and publishes. Sample 1 is due at the timer's period in which the first tick
+comes and sample k (k - 1) dt later on the monotonic clock: a wake-up that comes
+after a missed period integrates and publishes every sample that is due, so
+sample time stays locked to wall time (more than 1 s behind, the node ends with
+an error). The node measures tick
 gaps, lateness, state-to-command latency, commands that came after their tick
 and ticks that had no fresh command. A watchdog cuts the torque to zero from the
 first tick after ``command_timeout`` without a fresh command (safe torque off),
@@ -133,6 +134,7 @@ class PlantNode(Node):
         self._latest_command = (-1, 0.0, 0.0)  # (sample index, hip, knee)
         self._timer = None
         self._schedule: TickSchedule | None = None
+        self._timer_origin = 0.0
         self._torque_off = False
 
     def _on_parameter(self, name: str, value) -> None:
@@ -179,6 +181,9 @@ class PlantNode(Node):
             self.running = True
             self._publish_state()
             if self.mode == "realtime":
+                # rcl's timer fires at multiples of dt after its creation: the schedule
+                # takes that phase, so a wake-up never comes a moment before its sample
+                self._timer_origin = time.perf_counter()
                 self._timer = self.hot_path.timer(self.config.dt, self._tick)
             else:
                 self._timer = self.create_timer(min(self.resend_period, 0.05), self._watch)
@@ -285,9 +290,8 @@ class PlantNode(Node):
         with self.lock:
             now = time.perf_counter()
             if self._schedule is None:
-                # the schedule starts at the first tick: the wait loop may take up the new
-                # timer a moment after ~/start
-                self._schedule = TickSchedule(now - self.config.dt, self.config.dt)
+                # the wait loop may take up the new timer several periods after ~/start
+                self._schedule = TickSchedule.for_timer(self._timer_origin, now, self.config.dt)
                 self._last_command_time = now
             due = self._schedule.due(now)
             if (due - self.sim.k) * self.config.dt > MAX_LAG_S:

@@ -32,6 +32,16 @@ class TickSchedule:
         self.start = start
         self.dt = dt
 
+    @classmethod
+    def for_timer(cls, origin: float, first_tick: float, dt: float) -> "TickSchedule":
+        """The schedule of a timer that fires at ``origin + j dt`` and first ran at
+        ``first_tick``: sample 1 is due at the timer's last period before that tick, so
+        every later wake-up of the timer comes at or after its sample's due time (a
+        schedule started at the first tick itself would put each deadline a moment
+        after the wake-up meant for it whenever the first tick was late)."""
+        periods = max(1, int((first_tick - origin) / dt))
+        return cls(origin + (periods - 1) * dt, dt)
+
     def due(self, now: float) -> int:
         """The newest sample whose time has come at ``now`` (to a millionth of a period: a
         sample due exactly now, up to rounding of the clock's seconds, is due)."""

@@ -47,6 +47,8 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--duration", type=float, default=600.0)
     parser.add_argument("--warmup", type=float, default=30.0)
+    parser.add_argument("--rt-priority", type=int, default=None, metavar="N",
+                        help="as exo run's (default: SCHED_FIFO 50 where permitted)")
     args = parser.parse_args()
     samples: dict[str, list[tuple[float, int]]] = {node: [] for node in (*NODES, ORCHESTRATOR)}
     done = threading.Event()
@@ -65,12 +67,14 @@ def main() -> None:
         watcher.start()
         scenario = load_scenario("stride_nominal", {"exo_trajectory": {"duration": args.duration}})
         document = run_graph(RunRequest(scenario, "pd_adrc", mode="realtime", out=out,
-                                        bag=out / "bag"))
+                                        bag=out / "bag", realtime_priority=args.rt_priority))
         done.set()
         watcher.join()
         bag_size = sum(p.stat().st_size for p in (out / "bag").glob("*"))
     t = document["timing"]
-    print(f"realtime soak, {args.duration:g} s of stride_nominal with recording")
+    priority = t["realtime_priority"]
+    print(f"realtime soak, {args.duration:g} s of stride_nominal with recording, "
+          + (f"SCHED_FIFO {priority}" if priority else "normal scheduling"))
     lateness = t["tick_lateness_ms"]
     print(f"tick schedule: {t['achieved_rate_hz']:.3f} Hz overall, first tenth "
           f"{t['rate_first_tenth_hz']:.3f} Hz, last tenth {t['rate_last_tenth_hz']:.3f} Hz; "

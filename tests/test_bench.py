@@ -65,7 +65,7 @@ def test_quick_bench_writes_the_documented_json(tmp_path):
     _spread(document["startup"]["startup_s"])
     realtime = document["realtime"]
     fifo = realtime["sched_fifo"]  # a second realtime run, or why SCHED_FIFO was refused
-    assert fifo["realtime_priority"] == 50 and realtime["realtime_priority"] is None
+    assert fifo["realtime_priority"] == 50 and realtime["realtime_priority"] == 0
     runs = (realtime,) if "refused" in fifo else (realtime, fifo)
     assert document["startup"]["runs"] == 2 + len(runs)  # two lockstep runs, the realtime ones
     for run in runs:

@@ -156,9 +156,9 @@ def test_run_refuses_an_invalid_domain(tmp_path):
     _assert_one_line_error(result, "ROS_DOMAIN_ID")
 
 
-@pytest.mark.parametrize("value", ["0", "100", "high"])
+@pytest.mark.parametrize("value", ["-1", "100", "high"])
 def test_an_invalid_rt_priority_is_refused_in_one_line(value):
     result = _exo("run", "--scenario", "paper_nominal", "--rt-priority", value)
     assert result.returncode == 2
     assert result.stderr.strip() == (f"exo: error: run: argument --rt-priority: expected "
-                                      f"an integer in 1..99, got {value!r} (see exo run --help)")
+                                      f"an integer in 0..99, got {value!r} (see exo run --help)")

@@ -328,18 +328,25 @@ def _sched_fifo_permitted() -> bool:
 
 
 @pytest.mark.skipif(not _sched_fifo_permitted(), reason="SCHED_FIFO is not permitted here")
-def test_rt_priority_runs_the_plant_and_the_controller_under_sched_fifo(tmp_path):
-    process = _start_exo_run(tmp_path, "--mode", "realtime", "--rt-priority", "10")
+@pytest.mark.parametrize("extra, critical_path", [
+    ((), (os.SCHED_FIFO, 50)),                         # the default where permitted
+    (("--rt-priority", "10"), (os.SCHED_FIFO, 10)),
+    (("--rt-priority", "0"), (os.SCHED_OTHER, 0)),     # normal scheduling asked for
+])
+def test_realtime_runs_the_plant_and_the_controller_under_their_rt_priority(
+        tmp_path, extra, critical_path):
+    process = _start_exo_run(tmp_path, "--mode", "realtime", *extra)
     try:
-        policies = {}
+        scheduling = {}
         for node in ("exo_plant", "exo_controller", "exo_metrics"):
             (pid,) = subprocess.run(["pgrep", "-f", f"{node}.node.*{tmp_path}"],
                                     capture_output=True, text=True).stdout.split()
-            # every thread: the node's own and those of rclpy and Fast DDS
-            policies[node] = {os.sched_getscheduler(int(task))
-                              for task in os.listdir(f"/proc/{pid}/task")}
+            # every thread: the node's own and those of numpy, rclpy and Fast DDS
+            scheduling[node] = {(os.sched_getscheduler(int(task)),
+                                 os.sched_getparam(int(task)).sched_priority)
+                                for task in os.listdir(f"/proc/{pid}/task")}
     finally:
         process.send_signal(signal.SIGTERM)
         process.communicate(timeout=60)
-    assert policies["exo_plant"] == policies["exo_controller"] == {os.SCHED_FIFO}
-    assert policies["exo_metrics"] == {os.SCHED_OTHER}
+    assert scheduling["exo_plant"] == scheduling["exo_controller"] == {critical_path}
+    assert scheduling["exo_metrics"] == {(os.SCHED_OTHER, 0)}

@@ -1,7 +1,7 @@
 """SCHED_FIFO asked for through EXO_RT_PRIORITY (exo_common.realtime)."""
 import os
 
-from exo_common.realtime import RT_PRIORITY_ENV, take_rt_priority
+from exo_common.realtime import RT_PRIORITY_ENV, fifo_permitted, take_rt_priority
 
 
 def test_without_the_variable_nothing_changes(monkeypatch):
@@ -16,3 +16,9 @@ def test_an_invalid_priority_is_refused_with_the_variable_named(monkeypatch):
     reason = take_rt_priority()
     assert reason.startswith(f"{RT_PRIORITY_ENV}=0: SCHED_FIFO refused")
     assert os.sched_getscheduler(0) == os.SCHED_OTHER
+
+
+def test_the_permission_probe_leaves_the_scheduling_as_it_was():
+    before = (os.sched_getscheduler(0), os.sched_getparam(0).sched_priority)
+    assert isinstance(fifo_permitted(), bool)
+    assert (os.sched_getscheduler(0), os.sched_getparam(0).sched_priority) == before

@@ -30,7 +30,7 @@ from pathlib import Path
 SCHEMA = "exo-bench/1"
 SCENARIO = "paper_nominal"
 CONTROLLER = "pd_adrc"
-FIFO_PRIORITY = 50  # the second realtime run's --rt-priority
+FIFO_PRIORITY = 50  # the second realtime run's --rt-priority (exo run's default)
 PACED_PERIOD = 0.001  # s between pings of the paced ping-pong: the plant's dt
 GOALS = {"offline_run_s": 0.05, "lockstep_real_time_factor": 5.0,
          "realtime_latency_p99_ms": 0.3, "realtime_missed_ticks": 0, "startup_s": 2.0}
@@ -168,7 +168,8 @@ def bench_graph(plan: Plan, pingpong: dict, say, workdir: Path) -> tuple[dict, d
             lockstep["recording"]["real_time_factor"]["median"] / ceiling})
 
     rtt_ms = {k: v / 1e3 for k, v in pingpong["paced"]["rtt_us"].items()}
-    realtime = _realtime(scenario, plan, workdir / "realtime", None, rtt_ms, startups, say)
+    # normal scheduling first (what `exo run` gets where SCHED_FIFO is not permitted)
+    realtime = _realtime(scenario, plan, workdir / "realtime", 0, rtt_ms, startups, say)
     try:
         realtime["sched_fifo"] = _realtime(scenario, plan, workdir / "realtime_fifo",
                                            FIFO_PRIORITY, rtt_ms, startups, say)
@@ -181,7 +182,7 @@ def bench_graph(plan: Plan, pingpong: dict, say, workdir: Path) -> tuple[dict, d
     return lockstep, startup, realtime
 
 
-def _realtime(scenario, plan: Plan, out: Path, priority: int | None, rtt_ms: dict,
+def _realtime(scenario, plan: Plan, out: Path, priority: int, rtt_ms: dict,
               startups: list, say) -> dict:
     from .orchestrator import RunRequest, run_graph
 
@@ -192,7 +193,7 @@ def _realtime(scenario, plan: Plan, out: Path, priority: int | None, rtt_ms: dic
     t = document["timing"]
     missed = t["stale_command_ticks"]
     p99 = t["latency_ms"]["p99"]
-    say(f"realtime{'' if priority is None else f' (SCHED_FIFO {priority})'}: "
+    say(f"realtime ({f'SCHED_FIFO {priority}' if priority else 'normal scheduling'}): "
         f"{t['achieved_rate_hz']:.1f} Hz, latency p99 {_ms(p99)} ms, {missed} missed ticks")
     return {
         "scenario": SCENARIO, "controller": CONTROLLER, "duration_s": plan.realtime_duration,
@@ -255,8 +256,8 @@ def table(document: dict) -> str:
         ("start-up to connected graph, s", f"{st['startup_s']['median']:.2f}",
          f"<= {st['goal_s']:g}", "", f"max {st['startup_s']['max']:.2f}"),
     ]
-    for label, run in (("realtime", rt), (f"realtime, SCHED_FIFO {FIFO_PRIORITY}",
-                                           rt["sched_fifo"])):
+    for label, run in (("realtime, normal scheduling", rt),
+                       (f"realtime, SCHED_FIFO {FIFO_PRIORITY}", rt["sched_fifo"])):
         if "refused" in run:
             rows.append((f"{label}", "refused", "", "", ""))
             continue

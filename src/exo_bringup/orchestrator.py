@@ -31,7 +31,7 @@ from pathlib import Path
 
 import yaml
 
-from exo_common.realtime import RT_PRIORITY_ENV
+from exo_common.realtime import RT_PRIORITY_ENV, fifo_permitted
 from exo_common.stamps import dt_to_ns
 from exo_trajectory.limits import check_limits
 
@@ -43,6 +43,7 @@ from .scenario import Scenario
 NODE_MODULES = (("exo_plant", "exo_plant.node"), ("exo_trajectory", "exo_trajectory.node"),
                 ("exo_controller", "exo_controller.node"), ("exo_metrics", "exo_metrics.node"))
 CRITICAL_PATH = ("exo_plant", "exo_controller")  # what --rt-priority raises
+DEFAULT_RT_PRIORITY = 50  # ros2_control's controller manager takes SCHED_FIFO 50 too
 CONNECT_TIMEOUT = 60.0   # s of wall time for processes to start and discover each other
 STALL_TIMEOUT = 30.0     # s of wall time without progress before a run is declared stuck
 # realtime: after a node fails, the bag keeps this long of what the plant did next (its
@@ -70,7 +71,8 @@ class RunRequest:
     switches: tuple[Switch, ...] = ()
     bag: Path | None = None
     out: Path = Path("results/run")
-    # SCHED_FIFO priority (1-99) of the critical path, the plant and the controller
+    # SCHED_FIFO priority (1-99) of the critical path, the plant and the controller; 0 for
+    # normal scheduling; None: DEFAULT_RT_PRIORITY in realtime mode where it is permitted
     realtime_priority: int | None = None
 
 
@@ -126,6 +128,15 @@ class _Child:
 
     def close_log(self) -> None:
         self._log.close()
+
+
+def _realtime_priority(request: RunRequest) -> int:
+    """The SCHED_FIFO priority of the critical path for this run, 0 for none."""
+    if request.realtime_priority is not None:
+        return request.realtime_priority
+    if request.mode == "realtime" and fifo_permitted():
+        return DEFAULT_RT_PRIORITY
+    return 0
 
 
 def stop_children(children: list[_Child]) -> None:
@@ -193,6 +204,7 @@ class _GraphRun:
         check_switches(request.switches, self.dt, self.samples)
         self.children: list[_Child] = []
         self.started = False  # the plant has accepted ~/start
+        self.realtime_priority = 0
         self.failed: str | None = None  # the child whose exit ended the run
         self.recorder = None
         self.node = None
@@ -209,11 +221,12 @@ class _GraphRun:
             ros_env = ros_environment(self.lease.domain_id)
             env = dict(os.environ, PYTHONUNBUFFERED="1", **ros_env)
             self.launched = time.perf_counter()
+            self.realtime_priority = _realtime_priority(request)
             for name, module in NODE_MODULES:
                 child_env = env
-                if request.realtime_priority is not None and name in CRITICAL_PATH:
+                if self.realtime_priority and name in CRITICAL_PATH:
                     # the child takes it before rclpy starts threads: they all inherit it
-                    child_env = dict(env, **{RT_PRIORITY_ENV: str(request.realtime_priority)})
+                    child_env = dict(env, **{RT_PRIORITY_ENV: str(self.realtime_priority)})
                 self.children.append(_Child(name, module, [*scenario.files, run_file],
                                             child_env, out / "logs"))
             self.context = Context()
@@ -338,7 +351,9 @@ class _GraphRun:
                 self.spin()
         wall = finished - started
         timing.update({"startup_s": connected - self.launched, "wall_time_s": wall,
-                       "real_time_factor": self.duration / wall if wall > 0 else None})
+                       "real_time_factor": self.duration / wall if wall > 0 else None,
+                       # SCHED_FIFO priority of the plant and the controller (0: none)
+                       "realtime_priority": self.realtime_priority})
         violations = check_limits(scenario.trajectory.make_profile(),
                                   scenario.trajectory.limits, self.duration, self.dt)
         recorder = self.recorder

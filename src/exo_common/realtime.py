@@ -26,3 +26,14 @@ def take_rt_priority() -> str | None:
         return (f"{RT_PRIORITY_ENV}={value}: SCHED_FIFO refused ({err}); it needs root or "
                 "CAP_SYS_NICE and a real-time budget (kernel.sched_rt_runtime_us)")
     return None
+
+
+def fifo_permitted() -> bool:
+    """Whether this process may take SCHED_FIFO (tried on the calling thread, undone)."""
+    policy, param = os.sched_getscheduler(0), os.sched_getparam(0)
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(1))
+    except OSError:
+        return False
+    os.sched_setscheduler(0, policy, param)
+    return True

@@ -1,4 +1,5 @@
 """The four nodes in-process: topics, stamps, parameters, services."""
+import contextlib
 import json
 import math
 import os
@@ -299,47 +300,48 @@ def test_the_plant_refuses_bad_commands_and_is_not_moved_by_them(graph):
     assert plant.guard.refused["stamp_ahead"] == 1 and plant.guard.refused["non_finite"] == 1
 
 
-def test_the_realtime_watchdog_cuts_the_torque_without_fresh_commands(graph):
+@contextlib.contextmanager
+def _realtime_plant(graph):
+    """A realtime plant whose 1 kHz loop runs in a thread of its own, and a tester node;
+    the context is shut down (ending the loop) before anything is destroyed."""
     import threading
-
-    plant = graph.add(PlantNode(context=graph.context, parameter_overrides=[
-        Parameter("mode", value="realtime"), Parameter("initial_state", value="explicit"),
-        Parameter("duration", value=5.0)]), serve_hot_path=False)
-    ticking = threading.Thread(target=plant.hot_path.spin, daemon=True)  # the 1 kHz timer
-    ticking.start()
-    test = graph.node("tester")
-    commands = test.create_publisher(JointState, "/joint_command", COMMAND_QOS)
-    assert _call(graph, test, "/exo_plant/start").success
-    graph.spin_until(lambda: commands.get_subscription_count() > 0)
-    # a command for the current sample, then silence
-    commands.publish(_state(plant.sim.k, (0.0, 0.0), (7.0, -3.0)))
-    assert graph.spin_until(lambda: plant.applied == (7.0, -3.0), timeout=2.0)
-    assert graph.spin_until(lambda: plant.timing.watchdog_ticks > 50, timeout=3.0)
-    assert plant.applied == (0.0, 0.0)  # safe torque off
-    assert plant.sim.k > 70  # the plant kept its schedule
-    graph.context.try_shutdown()  # ends the hot path's loop before anything is destroyed
-    ticking.join(timeout=2.0)
-    assert not ticking.is_alive()
-
-
-def test_after_a_stall_the_realtime_plant_catches_up_with_wall_time(graph):
-    import threading
-    import time
 
     plant = graph.add(PlantNode(context=graph.context, parameter_overrides=[
         Parameter("mode", value="realtime"), Parameter("initial_state", value="explicit"),
         Parameter("duration", value=5.0)]), serve_hot_path=False)
     ticking = threading.Thread(target=plant.hot_path.spin, daemon=True)
     ticking.start()
-    test = graph.node("tester")
-    assert _call(graph, test, "/exo_plant/start").success
-    assert graph.spin_until(lambda: plant.sim.k > 50, timeout=2.0)
-    with plant.lock:  # the plant's thread cannot tick for 200 ms
-        time.sleep(0.2)
-        stalled_at = plant.sim.k
-    assert graph.spin_until(lambda: plant.sim.k > stalled_at + 150, timeout=1.0)
-    graph.context.try_shutdown()
-    ticking.join(timeout=2.0)
+    try:
+        yield plant, graph.node("tester")
+    finally:
+        graph.context.try_shutdown()
+        ticking.join(timeout=2.0)
+    assert not ticking.is_alive()
+
+
+def test_the_realtime_watchdog_cuts_the_torque_without_fresh_commands(graph):
+    with _realtime_plant(graph) as (plant, test):
+        commands = test.create_publisher(JointState, "/joint_command", COMMAND_QOS)
+        assert _call(graph, test, "/exo_plant/start").success
+        graph.spin_until(lambda: commands.get_subscription_count() > 0)
+        # a command for the current sample, then silence
+        commands.publish(_state(plant.sim.k, (0.0, 0.0), (7.0, -3.0)))
+        assert graph.spin_until(lambda: plant.applied == (7.0, -3.0), timeout=2.0)
+        assert graph.spin_until(lambda: plant.timing.watchdog_ticks > 50, timeout=3.0)
+        assert plant.applied == (0.0, 0.0)  # safe torque off
+        assert plant.sim.k > 70  # the plant kept its schedule
+
+
+def test_after_a_stall_the_realtime_plant_catches_up_with_wall_time(graph):
+    import time
+
+    with _realtime_plant(graph) as (plant, test):
+        assert _call(graph, test, "/exo_plant/start").success
+        assert graph.spin_until(lambda: plant.sim.k > 50, timeout=2.0)
+        with plant.lock:  # the plant's thread cannot tick for 200 ms
+            time.sleep(0.2)
+            stalled_at = plant.sim.k
+        assert graph.spin_until(lambda: plant.sim.k > stalled_at + 150, timeout=1.0)
     summary = plant.timing.summary("realtime", 0.001)
     # the stalled samples were integrated late, not skipped (a timer that skips missed
     # periods would leave sample time about 200 samples behind wall time for good)
@@ -382,31 +384,22 @@ def test_a_failing_handler_is_logged_and_the_node_goes_on(graph):
 
 
 def test_the_watchdog_releases_on_a_fresh_command_and_catches_a_lagging_one(graph):
-    import threading
-
-    plant = graph.add(PlantNode(context=graph.context, parameter_overrides=[
-        Parameter("mode", value="realtime"), Parameter("initial_state", value="explicit"),
-        Parameter("duration", value=5.0)]), serve_hot_path=False)
-    ticking = threading.Thread(target=plant.hot_path.spin, daemon=True)
-    ticking.start()
-    test = graph.node("tester")
-    commands = test.create_publisher(JointState, "/joint_command", COMMAND_QOS)
-    assert _call(graph, test, "/exo_plant/start").success
-    graph.spin_until(lambda: commands.get_subscription_count() > 0)
-    assert graph.spin_until(lambda: plant.timing.watchdog_ticks > 30, timeout=3.0)
-    fresh = plant.sim.k
-    commands.publish(_state(fresh, (0.0, 0.0), (4.0, 1.0)))  # fresh: released
-    assert graph.spin_until(lambda: plant.applied == (4.0, 1.0), timeout=2.0)
-    assert graph.spin_until(lambda: plant.sim.k > fresh + 60, timeout=2.0)
-    # a lagging controller: newer than the last command, but answering a sample >20 ms old
-    commands.publish(_state(fresh + 1, (0.0, 0.0), (9.0, 9.0)))
-    assert graph.spin_until(lambda: plant._latest_command[0] == fresh + 1, timeout=2.0)
-    ticks = plant.timing.watchdog_ticks
-    assert graph.spin_until(lambda: plant.timing.watchdog_ticks > ticks + 10, timeout=2.0)
-    assert plant.applied == (0.0, 0.0)  # never the 9 N m meant for a state long gone
-    graph.context.try_shutdown()
-    ticking.join(timeout=2.0)
-    assert not ticking.is_alive()
+    with _realtime_plant(graph) as (plant, test):
+        commands = test.create_publisher(JointState, "/joint_command", COMMAND_QOS)
+        assert _call(graph, test, "/exo_plant/start").success
+        graph.spin_until(lambda: commands.get_subscription_count() > 0)
+        assert graph.spin_until(lambda: plant.timing.watchdog_ticks > 30, timeout=3.0)
+        fresh = plant.sim.k
+        commands.publish(_state(fresh, (0.0, 0.0), (4.0, 1.0)))  # fresh: released
+        assert graph.spin_until(lambda: plant.applied == (4.0, 1.0), timeout=2.0)
+        assert graph.spin_until(lambda: plant.sim.k > fresh + 60, timeout=2.0)
+        # a lagging controller: newer than the last command, but answering a sample >20 ms
+        # old
+        commands.publish(_state(fresh + 1, (0.0, 0.0), (9.0, 9.0)))
+        assert graph.spin_until(lambda: plant._latest_command[0] == fresh + 1, timeout=2.0)
+        ticks = plant.timing.watchdog_ticks
+        assert graph.spin_until(lambda: plant.timing.watchdog_ticks > ticks + 10, timeout=2.0)
+        assert plant.applied == (0.0, 0.0)  # never the 9 N m meant for a state long gone
 
 
 def test_a_non_finite_reference_is_refused_and_never_used(graph):

@@ -58,8 +58,10 @@ def test_quick_bench_writes_the_documented_json(tmp_path):
     assert paced["period_s"] == 0.001 and "round_trips_per_s" not in paced
     assert isinstance(paced["late"], int) and isinstance(paced["lost"], int)
     lockstep = document["lockstep"]
-    for key in ("no_recording", "recording"):
+    for key in ("no_recording", "recording", "normal_scheduling"):
         _spread(lockstep[key]["real_time_factor"])
+        assert isinstance(lockstep[key]["realtime_priority"], int)
+    assert lockstep["normal_scheduling"]["realtime_priority"] == 0
     best = max(document["pingpong"][v]["round_trips_per_s"] for v in ("executor", "hot_path"))
     assert lockstep["ceiling_real_time_factor"] == pytest.approx(best / 1000.0)
     _spread(document["startup"]["startup_s"])
@@ -67,7 +69,7 @@ def test_quick_bench_writes_the_documented_json(tmp_path):
     fifo = realtime["sched_fifo"]  # a second realtime run, or why SCHED_FIFO was refused
     assert fifo["realtime_priority"] == 50 and realtime["realtime_priority"] == 0
     runs = (realtime,) if "refused" in fifo else (realtime, fifo)
-    assert document["startup"]["runs"] == 2 + len(runs)  # two lockstep runs, the realtime ones
+    assert document["startup"]["runs"] == 3 + len(runs)  # three lockstep runs, the realtime ones
     for run in runs:
         assert all(_number(run["latency_ms"][key]) for key in ("p50", "p99", "max"))
         assert isinstance(run["missed_ticks"], int) and run["lost_samples"] == 0

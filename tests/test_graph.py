@@ -329,13 +329,14 @@ def _sched_fifo_permitted() -> bool:
 
 @pytest.mark.skipif(not _sched_fifo_permitted(), reason="SCHED_FIFO is not permitted here")
 @pytest.mark.parametrize("extra, critical_path", [
-    ((), (os.SCHED_FIFO, 50)),                         # the default where permitted
-    (("--rt-priority", "10"), (os.SCHED_FIFO, 10)),
-    (("--rt-priority", "0"), (os.SCHED_OTHER, 0)),     # normal scheduling asked for
+    (("--mode", "realtime"), (os.SCHED_FIFO, 50)),    # the default where permitted
+    (("--mode", "lockstep"), (os.SCHED_FIFO, 50)),
+    (("--mode", "realtime", "--rt-priority", "10"), (os.SCHED_FIFO, 10)),
+    (("--mode", "realtime", "--rt-priority", "0"), (os.SCHED_OTHER, 0)),  # normal asked for
 ])
-def test_realtime_runs_the_plant_and_the_controller_under_their_rt_priority(
-        tmp_path, extra, critical_path):
-    process = _start_exo_run(tmp_path, "--mode", "realtime", *extra)
+def test_the_plant_and_the_controller_run_under_their_rt_priority(tmp_path, extra,
+                                                                  critical_path):
+    process = _start_exo_run(tmp_path, *extra)
     try:
         scheduling = {}
         for node in ("exo_plant", "exo_controller", "exo_metrics"):

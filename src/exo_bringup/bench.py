@@ -56,6 +56,11 @@ def _ms(value: float | None) -> str:
     return "-" if value is None else f"{value:.3f}"
 
 
+def _scheduling(section: dict) -> str:
+    priority = section["realtime_priority"]
+    return f", SCHED_FIFO {priority}" if priority else ""
+
+
 def _spread(values: list[float]) -> dict[str, float]:
     return {"median": statistics.median(values), "min": min(values), "max": max(values),
             "values": values}
@@ -142,19 +147,22 @@ def bench_graph(plan: Plan, pingpong: dict, say, workdir: Path) -> tuple[dict, d
     startups = []
     lockstep = {"scenario": SCENARIO, "controller": CONTROLLER,
                 "duration_s": plan.graph_duration, "repeats": plan.graph_repeats}
-    for recording in (False, True):
+    # exo run's default scheduling (SCHED_FIFO 50 where permitted), then normal scheduling
+    for key, recording, priority in (("no_recording", False, None), ("recording", True, None),
+                                     ("normal_scheduling", False, 0)):
         rates = []
         for i in range(plan.graph_repeats):
-            out = workdir / f"lockstep_{'bag' if recording else 'nobag'}_{i}"
+            out = workdir / f"lockstep_{key}_{i}"
             document = run_graph(RunRequest(scenario, CONTROLLER, duration=plan.graph_duration,
-                                            out=out, bag=out / "bag" if recording else None))
+                                            out=out, bag=out / "bag" if recording else None,
+                                            realtime_priority=priority))
             rates.append(document["timing"]["real_time_factor"])
             startups.append(document["timing"]["startup_s"])
             if document["lost_samples"]:
                 raise GraphError(f"lockstep run: exo_metrics lost {document['lost_samples']} "
                                  "samples; the figures would not be of a whole run")
-        key = "recording" if recording else "no_recording"
-        lockstep[key] = {"real_time_factor": _spread(rates)}
+        lockstep[key] = {"real_time_factor": _spread(rates),
+                         "realtime_priority": document["timing"]["realtime_priority"]}
         say(f"lockstep, {key.replace('_', ' ')}: {statistics.median(rates):.2f}x real time")
     best = max(pingpong[v]["round_trips_per_s"] for v in ("executor", "hot_path"))
     ceiling = best / samples_per_sim_s  # one sample = one round trip of two hops
@@ -247,12 +255,16 @@ def table(document: dict) -> str:
         ("ping-pong paced at 1 kHz: rtt p50/p99, ms",
          f"{pp['paced']['rtt_us']['p50'] / 1e3:.3f}/{pp['paced']['rtt_us']['p99'] / 1e3:.3f}",
          "", "", f"{pp['paced']['late']} of {pp['paced']['pings']} late"),
-        ("lockstep real-time factor", f"{rtf:.2f}", f">= {ls['goal_real_time_factor']:g}",
+        (f"lockstep real-time factor{_scheduling(ls['no_recording'])}", f"{rtf:.2f}",
+         f">= {ls['goal_real_time_factor']:g}",
          f"ceiling {ls['ceiling_real_time_factor']:.2f}",
          f"{ls['fraction_of_ceiling']:.0%} of ceiling"),
         ("lockstep real-time factor, recording", f"{rtf_bag:.2f}", "",
          f"ceiling {ls['ceiling_real_time_factor']:.2f}",
          f"{ls['fraction_of_ceiling_recording']:.0%} of ceiling"),
+        ("lockstep real-time factor, normal scheduling",
+         f"{ls['normal_scheduling']['real_time_factor']['median']:.2f}", "",
+         f"ceiling {ls['ceiling_real_time_factor']:.2f}", ""),
         ("start-up to connected graph, s", f"{st['startup_s']['median']:.2f}",
          f"<= {st['goal_s']:g}", "", f"max {st['startup_s']['max']:.2f}"),
     ]

@@ -86,7 +86,7 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--rt-priority", type=_priority, metavar="N",
                      help="run exo_plant and exo_controller under SCHED_FIFO priority N "
                           "(1-99; needs root or CAP_SYS_NICE), 0 for normal scheduling "
-                          "(default: 50 in realtime mode where permitted, else 0)")
+                          "(default: 50 where permitted, else 0)")
     run.add_argument("--out", type=Path, metavar="DIR",
                      help="output directory (default: results/run/SCENARIO_CONTROLLER_MODE)")
 
@@ -232,10 +232,10 @@ def _run(args) -> int:
               f" latency p50/p99/max {latency['p50']:.3f}/{latency['p99']:.3f}/"
               f"{latency['max']:.3f} ms, {timing['commands_missed_tick']} commands missed "
               f"their tick, {timing['stale_command_ticks']} stale-command ticks")
-        priority = timing["realtime_priority"]
-        print(f"scheduling: SCHED_FIFO {priority} for exo_plant and exo_controller" if priority
-              else "scheduling: normal (SCHED_FIFO not asked for or not permitted: "
-                   "--rt-priority needs root or CAP_SYS_NICE)")
+    priority = timing["realtime_priority"]
+    print(f"scheduling: SCHED_FIFO {priority} for exo_plant and exo_controller" if priority
+          else "scheduling: normal (SCHED_FIFO not asked for or not permitted: "
+               "--rt-priority needs root or CAP_SYS_NICE)")
     if document["safety_fault"]:
         fault = document["safety_fault"]
         print(f"SAFETY FAULT at t = {fault['time']:.3f} s: {fault['reason']}; zero torque "

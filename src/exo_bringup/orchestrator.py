@@ -72,7 +72,7 @@ class RunRequest:
     bag: Path | None = None
     out: Path = Path("results/run")
     # SCHED_FIFO priority (1-99) of the critical path, the plant and the controller; 0 for
-    # normal scheduling; None: DEFAULT_RT_PRIORITY in realtime mode where it is permitted
+    # normal scheduling; None: DEFAULT_RT_PRIORITY where it is permitted, else 0
     realtime_priority: int | None = None
 
 
@@ -134,9 +134,7 @@ def _realtime_priority(request: RunRequest) -> int:
     """The SCHED_FIFO priority of the critical path for this run, 0 for none."""
     if request.realtime_priority is not None:
         return request.realtime_priority
-    if request.mode == "realtime" and fifo_permitted():
-        return DEFAULT_RT_PRIORITY
-    return 0
+    return DEFAULT_RT_PRIORITY if fifo_permitted() else 0
 
 
 def stop_children(children: list[_Child]) -> None:

@@ -51,6 +51,7 @@ def test_quick_bench_writes_the_documented_json(tmp_path):
     for variant in ("executor", "hot_path", "paced"):
         pingpong = document["pingpong"][variant]
         assert pingpong["round_trips"] > 0 and pingpong["hops_per_round_trip"] == 2
+        assert isinstance(pingpong["realtime_priority"], int)
         assert all(_number(pingpong["rtt_us"][key]) for key in ("p50", "p99", "max"))
     for variant in ("executor", "hot_path"):
         assert _number(document["pingpong"][variant]["round_trips_per_s"])

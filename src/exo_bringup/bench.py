@@ -121,16 +121,21 @@ def bench_offline(plan: Plan, say) -> dict:
 
 
 def bench_pingpong(plan: Plan, say) -> dict:
+    from exo_common.realtime import fifo_permitted
+
+    from .orchestrator import DEFAULT_RT_PRIORITY
     from .pingpong import measure
 
+    # the scheduling exo run gives the plant and the controller by default
+    priority = DEFAULT_RT_PRIORITY if fifo_permitted() else 0
     results = {}
     for hot_path in (False, True):
-        figures = measure(plan.pingpong_seconds, hot_path)
+        figures = measure(plan.pingpong_seconds, hot_path, priority=priority)
         results[figures["variant"]] = figures
         say(f"ping-pong ({figures['variant']}): {figures['round_trips_per_s']:,.0f} round "
             f"trips/s, p50 {figures['rtt_us']['p50']:.0f} us")
     # one ping per period, as the realtime plant publishes: the floor of its latency
-    paced = measure(plan.pingpong_seconds, True, period=PACED_PERIOD)
+    paced = measure(plan.pingpong_seconds, True, period=PACED_PERIOD, priority=priority)
     results["paced"] = paced
     say(f"ping-pong (paced at {PACED_PERIOD * 1e3:g} ms): rtt p50/p99 "
         f"{paced['rtt_us']['p50']:.0f}/{paced['rtt_us']['p99']:.0f} us, {paced['late']} late")

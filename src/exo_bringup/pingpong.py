@@ -73,9 +73,11 @@ def echo_main(argv=None) -> int:
 
 
 def measure(seconds: float, hot_path: bool, warmup: float = 0.5,
-            period: float | None = None) -> dict:
+            period: float | None = None, priority: int = 0) -> dict:
     """Round trips per second and round-trip times over ``seconds`` after a warm-up;
-    with ``period`` (hot path only), one ping per period and how many came back late."""
+    with ``period`` (hot path only), one ping per period and how many came back late.
+    With ``priority``, both ends run under SCHED_FIFO, as ``exo run``'s plant and
+    controller do."""
     import rclpy
     from rclpy.context import Context
     from rclpy.executors import SingleThreadedExecutor
@@ -83,6 +85,7 @@ def measure(seconds: float, hot_path: bool, warmup: float = 0.5,
     from sensor_msgs.msg import JointState
 
     from exo_common.cdr import JointStateEncoder, decode_joint_state
+    from exo_common.realtime import RT_PRIORITY_ENV, fifo_thread
     from exo_common.ros import COMMAND_QOS, STATE_QOS, HotPath, hot_publisher
 
     from .domain import lease_domain
@@ -98,7 +101,9 @@ def measure(seconds: float, hot_path: bool, warmup: float = 0.5,
     context = Context()
     node = None
     try:
-        with environment(ros_env):
+        if priority:
+            ros_env = dict(ros_env, **{RT_PRIORITY_ENV: str(priority)})
+        with environment(ros_env), fifo_thread(priority):
             command = [sys.executable, "-m", "exo_bringup.pingpong"]
             child = subprocess.Popen(command + (["--hot-path"] if hot_path else []),
                                      env=dict(os.environ), stdout=subprocess.DEVNULL,
@@ -195,7 +200,8 @@ def measure(seconds: float, hot_path: bool, warmup: float = 0.5,
         lease.release()
     if not times:
         raise PingPongError("no round trip completed")
-    figures = {"variant": "hot_path" if hot_path else "executor", "round_trips": len(times),
+    figures = {"variant": "hot_path" if hot_path else "executor", "realtime_priority": priority,
+               "round_trips": len(times),
                "rtt_us": _percentiles_us(times), "hops_per_round_trip": HOPS_PER_ROUND_TRIP}
     if period is None:  # back to back: the rate is what the transport allows
         figures["round_trips_per_s"] = len(times) / sum(times)

@@ -37,3 +37,23 @@ def fifo_permitted() -> bool:
         return False
     os.sched_setscheduler(0, policy, param)
     return True
+
+
+class fifo_thread:
+    """``with fifo_thread(priority):`` the calling thread (and the threads it starts)
+    under SCHED_FIFO, its scheduling restored after; priority 0 changes nothing."""
+
+    def __init__(self, priority: int):
+        self.priority = priority
+        self._saved = None
+
+    def __enter__(self):
+        if self.priority:
+            self._saved = (os.sched_getscheduler(0), os.sched_getparam(0))
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(self.priority))
+        return self
+
+    def __exit__(self, *_exc) -> None:
+        if self._saved is not None:
+            os.sched_setscheduler(0, *self._saved)
+            self._saved = None

@@ -16,6 +16,7 @@ import threading
 import time
 from pathlib import Path
 
+from exo_bringup.cli import parse_rt_priority
 from exo_bringup.orchestrator import RunRequest, run_graph
 from exo_bringup.scenario import load_scenario
 
@@ -47,7 +48,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--duration", type=float, default=600.0)
     parser.add_argument("--warmup", type=float, default=30.0)
-    parser.add_argument("--rt-priority", type=int, default=None, metavar="N",
+    parser.add_argument("--rt-priority", type=parse_rt_priority, default=None, metavar="N",
                         help="as exo run's (default: SCHED_FIFO 50 where permitted)")
     args = parser.parse_args()
     samples: dict[str, list[tuple[float, int]]] = {node: [] for node in (*NODES, ORCHESTRATOR)}

@@ -8,6 +8,7 @@ import pytest
 from exo_bringup.floors import FloorUnsupported, run_numpy_floor
 from exo_bringup.offline import run_offline
 from exo_bringup.scenario import load_scenario
+from exo_common.realtime import fifo_permitted
 
 
 @pytest.mark.parametrize("scenario", ["paper_nominal", "paper_knee_disturbance"])
@@ -41,6 +42,7 @@ def test_quick_bench_writes_the_documented_json(tmp_path):
                              str(out)], capture_output=True, text=True, timeout=300)
     assert result.returncode == 0, result.stderr
     document = json.loads(out.read_text())
+    default_priority = 50 if fifo_permitted(50) else 0  # exo run's default scheduling
     assert document["schema"] == "exo-bench/1" and document["quick"] is True
     assert {"cpu", "cores", "python", "rclpy", "rmw"} <= set(document["machine"])
     offline = document["offline"]
@@ -51,7 +53,7 @@ def test_quick_bench_writes_the_documented_json(tmp_path):
     for variant in ("executor", "hot_path", "paced"):
         pingpong = document["pingpong"][variant]
         assert pingpong["round_trips"] > 0 and pingpong["hops_per_round_trip"] == 2
-        assert isinstance(pingpong["realtime_priority"], int)
+        assert pingpong["realtime_priority"] == default_priority
         assert all(_number(pingpong["rtt_us"][key]) for key in ("p50", "p99", "max"))
     for variant in ("executor", "hot_path"):
         assert _number(document["pingpong"][variant]["round_trips_per_s"])
@@ -61,7 +63,8 @@ def test_quick_bench_writes_the_documented_json(tmp_path):
     lockstep = document["lockstep"]
     for key in ("no_recording", "recording", "normal_scheduling"):
         _spread(lockstep[key]["real_time_factor"])
-        assert isinstance(lockstep[key]["realtime_priority"], int)
+    assert lockstep["no_recording"]["realtime_priority"] == default_priority
+    assert lockstep["recording"]["realtime_priority"] == default_priority
     assert lockstep["normal_scheduling"]["realtime_priority"] == 0
     best = max(document["pingpong"][v]["round_trips_per_s"] for v in ("executor", "hot_path"))
     assert lockstep["ceiling_real_time_factor"] == pytest.approx(best / 1000.0)

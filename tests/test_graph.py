@@ -12,8 +12,9 @@ from mcap_ros2.decoder import DecoderFactory
 
 from exo_bringup.bag import bag_metrics
 from exo_bringup.offline import Switch, run_offline
-from exo_bringup.orchestrator import RunRequest, run_graph
+from exo_bringup.orchestrator import DEFAULT_RT_PRIORITY, RunRequest, run_graph
 from exo_bringup.scenario import load_scenario
+from exo_common.realtime import fifo_permitted
 
 PAPER = ("paper_nominal", "paper_hip_disturbance", "paper_knee_disturbance")
 LAWS = ("pd_adrc", "sm_adrc")
@@ -138,11 +139,11 @@ def _children_of(tmp_path):
     return [int(pid) for pid in found.stdout.split()]
 
 
-def _start_exo_run(tmp_path, *extra):
+def _start_exo_run(tmp_path, *extra, env=None):
     process = subprocess.Popen(
         [sys.executable, "-m", "exo_bringup", "run", "--scenario", "paper_nominal",
          "--duration", "60", "--out", str(tmp_path / "out"), *extra],
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
     deadline = time.monotonic() + 60
     while time.monotonic() < deadline:  # until all four nodes run and the plant has started
         logs = list((tmp_path / "out" / "logs").glob("*.log"))
@@ -323,11 +324,8 @@ def test_bad_messages_published_into_a_running_graph_are_refused_counted_and_nev
     _close(document["joints"], offline.joints)
 
 
-def _sched_fifo_permitted() -> bool:
-    return subprocess.run(["chrt", "-f", "1", "true"], capture_output=True).returncode == 0
-
-
-@pytest.mark.skipif(not _sched_fifo_permitted(), reason="SCHED_FIFO is not permitted here")
+@pytest.mark.skipif(not fifo_permitted(DEFAULT_RT_PRIORITY),
+                    reason="SCHED_FIFO 50 is not permitted here")
 @pytest.mark.parametrize("extra, critical_path", [
     (("--mode", "realtime"), (os.SCHED_FIFO, 50)),    # the default where permitted
     (("--mode", "lockstep"), (os.SCHED_FIFO, 50)),
@@ -336,10 +334,11 @@ def _sched_fifo_permitted() -> bool:
 ])
 def test_the_plant_and_the_controller_run_under_their_rt_priority(tmp_path, extra,
                                                                   critical_path):
-    process = _start_exo_run(tmp_path, *extra)
+    # a priority left in the user's environment reaches no process: the run sets its own
+    process = _start_exo_run(tmp_path, *extra, env=dict(os.environ, EXO_RT_PRIORITY="30"))
     try:
         scheduling = {}
-        for node in ("exo_plant", "exo_controller", "exo_metrics"):
+        for node in ("exo_plant", "exo_controller", "exo_metrics", "exo_trajectory"):
             (pid,) = subprocess.run(["pgrep", "-f", f"{node}.node.*{tmp_path}"],
                                     capture_output=True, text=True).stdout.split()
             # every thread: the node's own and those of numpy, rclpy and Fast DDS
@@ -350,4 +349,5 @@ def test_the_plant_and_the_controller_run_under_their_rt_priority(tmp_path, extr
         process.send_signal(signal.SIGTERM)
         process.communicate(timeout=60)
     assert scheduling["exo_plant"] == scheduling["exo_controller"] == {critical_path}
+    assert scheduling["exo_trajectory"] == {(os.SCHED_OTHER, 0)}
     assert scheduling["exo_metrics"] == {(os.SCHED_OTHER, 0)}

@@ -27,7 +27,7 @@ def test_an_invalid_priority_is_refused_with_the_variable_named(monkeypatch):
 
 def test_the_permission_probe_leaves_the_scheduling_as_it_was():
     before = (os.sched_getscheduler(0), os.sched_getparam(0).sched_priority)
-    assert isinstance(fifo_permitted(), bool)
+    assert isinstance(fifo_permitted(50), bool)
     assert (os.sched_getscheduler(0), os.sched_getparam(0).sched_priority) == before
 
 
@@ -38,10 +38,47 @@ def test_fifo_thread_with_priority_0_changes_nothing():
     assert (os.sched_getscheduler(0), os.sched_getparam(0).sched_priority) == before
 
 
-@pytest.mark.skipif(not fifo_permitted(), reason="SCHED_FIFO is not permitted here")
+def _scheduling(tid=0):
+    return os.sched_getscheduler(tid), os.sched_getparam(tid).sched_priority
+
+
+@pytest.mark.skipif(not fifo_permitted(7), reason="SCHED_FIFO is not permitted here")
 def test_fifo_thread_sets_the_priority_and_restores_the_scheduling_after():
     before = (os.sched_getscheduler(0), os.sched_getparam(0).sched_priority)
     with fifo_thread(7):
         assert (os.sched_getscheduler(0), os.sched_getparam(0).sched_priority) == \
             (os.SCHED_FIFO, 7)
     assert (os.sched_getscheduler(0), os.sched_getparam(0).sched_priority) == before
+
+
+@pytest.mark.skipif(not fifo_permitted(7), reason="SCHED_FIFO is not permitted here")
+def test_fifo_thread_restores_the_scheduling_when_the_block_raises():
+    before = _scheduling()
+    with pytest.raises(RuntimeError), fifo_thread(7):
+        raise RuntimeError("failed inside")
+    assert _scheduling() == before
+
+
+@pytest.mark.skipif(not fifo_permitted(7), reason="SCHED_FIFO is not permitted here")
+def test_threads_started_in_a_fifo_block_get_normal_scheduling_back():
+    import threading
+
+    started, stop, seen = threading.Event(), threading.Event(), {}
+
+    def worker():
+        seen["tid"] = threading.get_native_id()
+        seen["inside"] = _scheduling()
+        started.set()
+        stop.wait(5.0)
+
+    before = _scheduling()
+    with fifo_thread(7):
+        thread = threading.Thread(target=worker)
+        thread.start()
+        started.wait(5.0)
+    try:
+        assert seen["inside"] == (os.SCHED_FIFO, 7)  # it inherited the block's policy
+        assert _scheduling(seen["tid"]) == before  # and lost it on the way out
+    finally:
+        stop.set()
+        thread.join()

@@ -127,7 +127,7 @@ def bench_pingpong(plan: Plan, say) -> dict:
     from .pingpong import measure
 
     # the scheduling exo run gives the plant and the controller by default
-    priority = DEFAULT_RT_PRIORITY if fifo_permitted() else 0
+    priority = DEFAULT_RT_PRIORITY if fifo_permitted(DEFAULT_RT_PRIORITY) else 0
     results = {}
     for hot_path in (False, True):
         figures = measure(plan.pingpong_seconds, hot_path, priority=priority)

@@ -40,8 +40,8 @@ def _switch(text: str) -> Switch:
         raise argparse.ArgumentTypeError(str(err)) from None
 
 
-def _priority(text: str) -> int:
-    if not (text.isdigit() and 0 <= int(text) <= 99):
+def parse_rt_priority(text: str) -> int:
+    if not (text.isascii() and text.isdigit() and 0 <= int(text) <= 99):
         raise argparse.ArgumentTypeError(f"expected an integer in 0..99, got {text!r}")
     return int(text)
 
@@ -83,9 +83,10 @@ def _parser() -> argparse.ArgumentParser:
                           "(repeatable)")
     run.add_argument("--bag", type=Path, metavar="DIR",
                      help="record the run into a rosbag2 bag (MCAP) at DIR")
-    run.add_argument("--rt-priority", type=_priority, metavar="N",
+    run.add_argument("--rt-priority", type=parse_rt_priority, metavar="N",
                      help="run exo_plant and exo_controller under SCHED_FIFO priority N "
-                          "(1-99; needs root or CAP_SYS_NICE), 0 for normal scheduling "
+                          "(1-99; needs root, CAP_SYS_NICE or RLIMIT_RTPRIO), 0 for normal "
+                          "scheduling "
                           "(default: 50 where permitted, else 0)")
     run.add_argument("--out", type=Path, metavar="DIR",
                      help="output directory (default: results/run/SCENARIO_CONTROLLER_MODE)")

@@ -133,8 +133,11 @@ class _Child:
 def _realtime_priority(request: RunRequest) -> int:
     """The SCHED_FIFO priority of the critical path for this run, 0 for none."""
     if request.realtime_priority is not None:
+        if not 0 <= request.realtime_priority <= 99:
+            raise ValueError(f"--rt-priority: expected an integer in 0..99, got "
+                             f"{request.realtime_priority!r}")
         return request.realtime_priority
-    return DEFAULT_RT_PRIORITY if fifo_permitted() else 0
+    return DEFAULT_RT_PRIORITY if fifo_permitted(DEFAULT_RT_PRIORITY) else 0
 
 
 def stop_children(children: list[_Child]) -> None:
@@ -218,6 +221,7 @@ class _GraphRun:
                                                sort_keys=False))
             ros_env = ros_environment(self.lease.domain_id)
             env = dict(os.environ, PYTHONUNBUFFERED="1", **ros_env)
+            env.pop(RT_PRIORITY_ENV, None)  # only the critical path gets it, from this run
             self.launched = time.perf_counter()
             self.realtime_priority = _realtime_priority(request)
             for name, module in NODE_MODULES:

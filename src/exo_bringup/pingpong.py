@@ -101,12 +101,14 @@ def measure(seconds: float, hot_path: bool, warmup: float = 0.5,
     context = Context()
     node = None
     try:
-        if priority:
-            ros_env = dict(ros_env, **{RT_PRIORITY_ENV: str(priority)})
         with environment(ros_env), fifo_thread(priority):
             command = [sys.executable, "-m", "exo_bringup.pingpong"]
+            echo_env = dict(os.environ)
+            echo_env.pop(RT_PRIORITY_ENV, None)
+            if priority:
+                echo_env[RT_PRIORITY_ENV] = str(priority)
             child = subprocess.Popen(command + (["--hot-path"] if hot_path else []),
-                                     env=dict(os.environ), stdout=subprocess.DEVNULL,
+                                     env=echo_env, stdout=subprocess.DEVNULL,
                                      stderr=echo_log)
             rclpy.init(context=context, domain_id=lease.domain_id,
                        signal_handler_options=SignalHandlerOptions.NO)

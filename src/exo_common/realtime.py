@@ -23,37 +23,52 @@ def take_rt_priority() -> str | None:
         for thread in os.listdir("/proc/self/task"):
             os.sched_setscheduler(int(thread), os.SCHED_FIFO, param)
     except (OSError, ValueError) as err:
-        return (f"{RT_PRIORITY_ENV}={value}: SCHED_FIFO refused ({err}); it needs root or "
-                "CAP_SYS_NICE and a real-time budget (kernel.sched_rt_runtime_us)")
+        return (f"{RT_PRIORITY_ENV}={value}: SCHED_FIFO refused ({err}); it needs root, "
+                "CAP_SYS_NICE or an RLIMIT_RTPRIO of at least the priority, and a real-time "
+                "budget (kernel.sched_rt_runtime_us)")
     return None
 
 
-def fifo_permitted() -> bool:
-    """Whether this process may take SCHED_FIFO (tried on the calling thread, undone)."""
+def fifo_permitted(priority: int) -> bool:
+    """Whether this process may take SCHED_FIFO ``priority`` (tried on the calling thread,
+    undone): root, CAP_SYS_NICE or an RLIMIT_RTPRIO of at least ``priority``."""
     policy, param = os.sched_getscheduler(0), os.sched_getparam(0)
     try:
-        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(1))
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
     except OSError:
         return False
     os.sched_setscheduler(0, policy, param)
     return True
 
 
+def _threads() -> set[int]:
+    return {int(tid) for tid in os.listdir("/proc/self/task")}
+
+
 class fifo_thread:
-    """``with fifo_thread(priority):`` the calling thread (and the threads it starts)
-    under SCHED_FIFO, its scheduling restored after; priority 0 changes nothing."""
+    """``with fifo_thread(priority):`` the calling thread, and the threads started in the
+    block, under SCHED_FIFO; on the way out the calling thread gets its scheduling back
+    and the threads started in the block that still run get the same. Priority 0
+    changes nothing."""
 
     def __init__(self, priority: int):
         self.priority = priority
         self._saved = None
+        self._before: set[int] = set()
 
     def __enter__(self):
         if self.priority:
             self._saved = (os.sched_getscheduler(0), os.sched_getparam(0))
+            self._before = _threads()
             os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(self.priority))
         return self
 
     def __exit__(self, *_exc) -> None:
-        if self._saved is not None:
-            os.sched_setscheduler(0, *self._saved)
-            self._saved = None
+        if self._saved is None:
+            return
+        for tid in (_threads() - self._before) | {0}:
+            try:
+                os.sched_setscheduler(tid, *self._saved)
+            except ProcessLookupError:
+                pass  # the thread ended meanwhile
+        self._saved = None

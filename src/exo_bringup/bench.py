@@ -186,7 +186,7 @@ def bench_graph(plan: Plan, pingpong: dict, say, workdir: Path) -> tuple[dict, d
     try:
         realtime["sched_fifo"] = _realtime(scenario, plan, workdir / "realtime_fifo",
                                            FIFO_PRIORITY, rtt_ms, startups, say)
-    except GraphError as err:  # not permitted here (needs root or CAP_SYS_NICE)
+    except GraphError as err:  # not permitted here (needs root, CAP_SYS_NICE or RLIMIT_RTPRIO)
         realtime["sched_fifo"] = {"realtime_priority": FIFO_PRIORITY, "refused": str(err)}
         say(f"realtime (SCHED_FIFO {FIFO_PRIORITY}): refused: {err}")
     startup = {"runs": len(startups), "startup_s": _spread(startups),

@@ -236,7 +236,7 @@ def _run(args) -> int:
     priority = timing["realtime_priority"]
     print(f"scheduling: SCHED_FIFO {priority} for exo_plant and exo_controller" if priority
           else "scheduling: normal (SCHED_FIFO not asked for or not permitted: "
-               "--rt-priority needs root or CAP_SYS_NICE)")
+               "--rt-priority needs root, CAP_SYS_NICE or RLIMIT_RTPRIO)")
     if document["safety_fault"]:
         fault = document["safety_fault"]
         print(f"SAFETY FAULT at t = {fault['time']:.3f} s: {fault['reason']}; zero torque "

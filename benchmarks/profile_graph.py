@@ -18,6 +18,8 @@ import tempfile
 import time
 from pathlib import Path
 
+from soak import node_pids  # the sibling script: benchmarks/ is on sys.path when run
+
 NODES = ("exo_plant", "exo_controller")
 
 
@@ -51,16 +53,12 @@ def main() -> None:
             pids = {}
             deadline = time.monotonic() + 60
             while len(pids) < len(NODES) and time.monotonic() < deadline:
-                for node in NODES:
-                    found = subprocess.run(["pgrep", "-f", f"{node}.node.*{out}"],
-                                           capture_output=True, text=True).stdout.split()
-                    if found:
-                        pids[node] = found[0]
+                pids = {node: pid for node, pid in node_pids(out).items() if node in NODES}
                 time.sleep(0.2)
             time.sleep(3.0)  # start-up done, the run under way
             if len(pids) < len(NODES):
                 raise SystemExit(f"error: found only {sorted(pids)} of {NODES} running")
-            spies = {node: subprocess.Popen([str(py_spy), "record", "-p", pid, "-d",
+            spies = {node: subprocess.Popen([str(py_spy), "record", "-p", str(pid), "-d",
                                              str(args.seconds), "-r", "250", "-f", "raw",
                                              "--nonblocking",
                                              "-o", str(out / f"{node}.txt")],

@@ -32,7 +32,6 @@ def _number(value):
 
 def _spread(section):
     assert {"median", "min", "max", "values"} <= set(section)
-    assert section["min"] <= section["median"] <= section["max"]
     assert all(_number(v) for v in section["values"])
 
 

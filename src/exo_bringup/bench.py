@@ -27,10 +27,17 @@ from dataclasses import dataclass
 from importlib import metadata
 from pathlib import Path
 
+from .orchestrator import (
+    DEFAULT_RT_PRIORITY,
+    GraphError,
+    RunRequest,
+    default_rt_priority,
+    run_graph,
+)
+
 SCHEMA = "exo-bench/1"
 SCENARIO = "paper_nominal"
 CONTROLLER = "pd_adrc"
-FIFO_PRIORITY = 50  # the second realtime run's --rt-priority (exo run's default)
 PACED_PERIOD = 0.001  # s between pings of the paced ping-pong: the plant's dt
 GOALS = {"offline_run_s": 0.05, "lockstep_real_time_factor": 5.0,
          "realtime_latency_p99_ms": 0.3, "realtime_missed_ticks": 0, "startup_s": 2.0}
@@ -121,13 +128,10 @@ def bench_offline(plan: Plan, say) -> dict:
 
 
 def bench_pingpong(plan: Plan, say) -> dict:
-    from exo_common.realtime import fifo_permitted
-
-    from .orchestrator import DEFAULT_RT_PRIORITY
     from .pingpong import measure
 
     # the scheduling exo run gives the plant and the controller by default
-    priority = DEFAULT_RT_PRIORITY if fifo_permitted(DEFAULT_RT_PRIORITY) else 0
+    priority = default_rt_priority()
     results = {}
     for hot_path in (False, True):
         figures = measure(plan.pingpong_seconds, hot_path, priority=priority)
@@ -144,7 +148,6 @@ def bench_pingpong(plan: Plan, say) -> dict:
 
 def bench_graph(plan: Plan, pingpong: dict, say, workdir: Path) -> tuple[dict, dict, dict]:
     """(lockstep, startup, realtime) sections."""
-    from .orchestrator import GraphError, RunRequest, run_graph
     from .scenario import load_scenario
 
     scenario = load_scenario(SCENARIO)
@@ -185,10 +188,10 @@ def bench_graph(plan: Plan, pingpong: dict, say, workdir: Path) -> tuple[dict, d
     realtime = _realtime(scenario, plan, workdir / "realtime", 0, rtt_ms, startups, say)
     try:
         realtime["sched_fifo"] = _realtime(scenario, plan, workdir / "realtime_fifo",
-                                           FIFO_PRIORITY, rtt_ms, startups, say)
+                                           DEFAULT_RT_PRIORITY, rtt_ms, startups, say)
     except GraphError as err:  # not permitted here (needs root, CAP_SYS_NICE or RLIMIT_RTPRIO)
-        realtime["sched_fifo"] = {"realtime_priority": FIFO_PRIORITY, "refused": str(err)}
-        say(f"realtime (SCHED_FIFO {FIFO_PRIORITY}): refused: {err}")
+        realtime["sched_fifo"] = {"realtime_priority": DEFAULT_RT_PRIORITY, "refused": str(err)}
+        say(f"realtime (SCHED_FIFO {DEFAULT_RT_PRIORITY}): refused: {err}")
     startup = {"runs": len(startups), "startup_s": _spread(startups),
                "goal_s": GOALS["startup_s"],
                "meets_goal": statistics.median(startups) <= GOALS["startup_s"]}
@@ -197,7 +200,6 @@ def bench_graph(plan: Plan, pingpong: dict, say, workdir: Path) -> tuple[dict, d
 
 def _realtime(scenario, plan: Plan, out: Path, priority: int, rtt_ms: dict,
               startups: list, say) -> dict:
-    from .orchestrator import RunRequest, run_graph
 
     document = run_graph(RunRequest(scenario, CONTROLLER, mode="realtime",
                                     duration=plan.realtime_duration, out=out,
@@ -274,7 +276,7 @@ def table(document: dict) -> str:
          f"<= {st['goal_s']:g}", "", f"max {st['startup_s']['max']:.2f}"),
     ]
     for label, run in (("realtime, normal scheduling", rt),
-                       (f"realtime, SCHED_FIFO {FIFO_PRIORITY}", rt["sched_fifo"])):
+                       (f"realtime, SCHED_FIFO {DEFAULT_RT_PRIORITY}", rt["sched_fifo"])):
         if "refused" in run:
             rows.append((f"{label}", "refused", "", "", ""))
             continue

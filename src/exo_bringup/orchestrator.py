@@ -130,6 +130,12 @@ class _Child:
         self._log.close()
 
 
+def default_rt_priority() -> int:
+    """The critical path's priority when none is asked for: DEFAULT_RT_PRIORITY where
+    this process may take it, else 0 (normal scheduling)."""
+    return DEFAULT_RT_PRIORITY if fifo_permitted(DEFAULT_RT_PRIORITY) else 0
+
+
 def _realtime_priority(request: RunRequest) -> int:
     """The SCHED_FIFO priority of the critical path for this run, 0 for none."""
     if request.realtime_priority is not None:
@@ -137,7 +143,7 @@ def _realtime_priority(request: RunRequest) -> int:
             raise ValueError(f"--rt-priority: expected an integer in 0..99, got "
                              f"{request.realtime_priority!r}")
         return request.realtime_priority
-    return DEFAULT_RT_PRIORITY if fifo_permitted(DEFAULT_RT_PRIORITY) else 0
+    return default_rt_priority()
 
 
 def stop_children(children: list[_Child]) -> None:

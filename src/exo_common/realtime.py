@@ -20,8 +20,8 @@ def take_rt_priority() -> str | None:
         param = os.sched_param(int(value))
         # every thread there is already (numpy's BLAS pool starts at import), then the ones
         # rclpy and Fast DDS start inherit it from this one
-        for thread in os.listdir("/proc/self/task"):
-            os.sched_setscheduler(int(thread), os.SCHED_FIFO, param)
+        for thread in _threads():
+            os.sched_setscheduler(thread, os.SCHED_FIFO, param)
     except (OSError, ValueError) as err:
         return (f"{RT_PRIORITY_ENV}={value}: SCHED_FIFO refused ({err}); it needs root, "
                 "CAP_SYS_NICE or an RLIMIT_RTPRIO of at least the priority, and a real-time "
@@ -29,20 +29,18 @@ def take_rt_priority() -> str | None:
     return None
 
 
+def _threads() -> set[int]:
+    return {int(tid) for tid in os.listdir("/proc/self/task")}
+
+
 def fifo_permitted(priority: int) -> bool:
     """Whether this process may take SCHED_FIFO ``priority`` (tried on the calling thread,
     undone): root, CAP_SYS_NICE or an RLIMIT_RTPRIO of at least ``priority``."""
-    policy, param = os.sched_getscheduler(0), os.sched_getparam(0)
     try:
-        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+        with fifo_thread(priority):
+            return True
     except OSError:
         return False
-    os.sched_setscheduler(0, policy, param)
-    return True
-
-
-def _threads() -> set[int]:
-    return {int(tid) for tid in os.listdir("/proc/self/task")}
 
 
 class fifo_thread:

@@ -20,11 +20,11 @@ and publishes. Sample 1 is due at the timer's period in which the first tick
 comes and sample k (k - 1) dt later on the monotonic clock: a wake-up that comes
 after a missed period integrates and publishes every sample that is due, so
 sample time stays locked to wall time (more than 1 s behind, the node ends with
-an error). The node measures tick
-gaps, lateness, state-to-command latency, commands that came after their tick
-and ticks that had no fresh command. A watchdog cuts the torque to zero from the
-first tick after ``command_timeout`` without a fresh command (safe torque off),
-and counts those ticks; it judges each sample at its due time.
+an error). The node measures tick gaps, lateness, state-to-command latency,
+commands that came after their tick and ticks that had no fresh command. A
+watchdog cuts the torque to zero from the first tick after ``command_timeout``
+without a fresh command (safe torque off), and counts those ticks; it judges
+each sample at its due time.
 
 Commands that are malformed, for unknown joints, of the wrong size, non-finite
 or stamped before the newest one are refused, counted and never applied; the
@@ -294,8 +294,8 @@ class PlantNode(Node):
                 self._schedule = TickSchedule.for_timer(self._timer_origin, now, self.config.dt)
                 self._last_command_time = now
             due = self._schedule.due(now)
-            if (due - self.sim.k) * self.config.dt > MAX_LAG_S:
-                behind = (due - self.sim.k) * self.config.dt
+            behind = (due - self.sim.k) * self.config.dt
+            if behind > MAX_LAG_S:
                 self._finish()
                 raise StopNode(1, f"the plant fell {behind:.3f} s behind its realtime schedule "
                                   f"at t = {self.sim.time:.3f} s (more than {MAX_LAG_S:g} s: "

@@ -41,7 +41,7 @@ def test_quick_bench_writes_the_documented_json(tmp_path):
                              str(out)], capture_output=True, text=True, timeout=300)
     assert result.returncode == 0, result.stderr
     document = json.loads(out.read_text())
-    default_priority = 50 if fifo_permitted(50) else 0  # exo run's default scheduling
+    default_priority = 50 if fifo_permitted(50) else 0  # exo run's default in realtime
     assert document["schema"] == "exo-bench/1" and document["quick"] is True
     assert {"cpu", "cores", "python", "rclpy", "rmw"} <= set(document["machine"])
     offline = document["offline"]
@@ -52,7 +52,7 @@ def test_quick_bench_writes_the_documented_json(tmp_path):
     for variant in ("executor", "hot_path", "paced"):
         pingpong = document["pingpong"][variant]
         assert pingpong["round_trips"] > 0 and pingpong["hops_per_round_trip"] == 2
-        assert pingpong["realtime_priority"] == default_priority
+        assert pingpong["realtime_priority"] == (default_priority if variant == "paced" else 0)
         assert all(_number(pingpong["rtt_us"][key]) for key in ("p50", "p99", "max"))
     for variant in ("executor", "hot_path"):
         assert _number(document["pingpong"][variant]["round_trips_per_s"])
@@ -60,11 +60,12 @@ def test_quick_bench_writes_the_documented_json(tmp_path):
     assert paced["period_s"] == 0.001 and "round_trips_per_s" not in paced
     assert isinstance(paced["late"], int) and isinstance(paced["lost"], int)
     lockstep = document["lockstep"]
-    for key in ("no_recording", "recording", "normal_scheduling"):
+    lockstep_runs = ("no_recording", "recording") + (("sched_fifo",) if default_priority else ())
+    for key in lockstep_runs:
         _spread(lockstep[key]["real_time_factor"])
-    assert lockstep["no_recording"]["realtime_priority"] == default_priority
-    assert lockstep["recording"]["realtime_priority"] == default_priority
-    assert lockstep["normal_scheduling"]["realtime_priority"] == 0
+    assert lockstep["no_recording"]["realtime_priority"] == 0  # lockstep's default
+    assert lockstep["recording"]["realtime_priority"] == 0
+    assert ("sched_fifo" in lockstep) == bool(default_priority)
     best = max(document["pingpong"][v]["round_trips_per_s"] for v in ("executor", "hot_path"))
     assert lockstep["ceiling_real_time_factor"] == pytest.approx(best / 1000.0)
     _spread(document["startup"]["startup_s"])
@@ -72,7 +73,7 @@ def test_quick_bench_writes_the_documented_json(tmp_path):
     fifo = realtime["sched_fifo"]  # a second realtime run, or why SCHED_FIFO was refused
     assert fifo["realtime_priority"] == 50 and realtime["realtime_priority"] == 0
     runs = (realtime,) if "refused" in fifo else (realtime, fifo)
-    assert document["startup"]["runs"] == 3 + len(runs)  # three lockstep runs, the realtime ones
+    assert document["startup"]["runs"] == len(lockstep_runs) + len(runs)
     for run in runs:
         assert all(_number(run["latency_ms"][key]) for key in ("p50", "p99", "max"))
         assert isinstance(run["missed_ticks"], int) and run["lost_samples"] == 0

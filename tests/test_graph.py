@@ -328,7 +328,7 @@ def test_bad_messages_published_into_a_running_graph_are_refused_counted_and_nev
                     reason="SCHED_FIFO 50 is not permitted here")
 @pytest.mark.parametrize("extra, critical_path", [
     (("--mode", "realtime"), (os.SCHED_FIFO, 50)),    # the default where permitted
-    (("--mode", "lockstep"), (os.SCHED_FIFO, 50)),
+    (("--mode", "lockstep"), (os.SCHED_OTHER, 0)),    # lockstep: only when asked for
     (("--mode", "realtime", "--rt-priority", "10"), (os.SCHED_FIFO, 10)),
     (("--mode", "realtime", "--rt-priority", "0"), (os.SCHED_OTHER, 0)),  # normal asked for
 ])

@@ -130,16 +130,17 @@ def bench_offline(plan: Plan, say) -> dict:
 def bench_pingpong(plan: Plan, say) -> dict:
     from .pingpong import measure
 
-    # the scheduling exo run gives the plant and the controller by default
-    priority = default_rt_priority()
+    # each under the scheduling exo run gives the plant and the controller by default:
+    # normal in lockstep (the free-running floor), SCHED_FIFO where permitted in realtime
     results = {}
     for hot_path in (False, True):
-        figures = measure(plan.pingpong_seconds, hot_path, priority=priority)
+        figures = measure(plan.pingpong_seconds, hot_path)
         results[figures["variant"]] = figures
         say(f"ping-pong ({figures['variant']}): {figures['round_trips_per_s']:,.0f} round "
             f"trips/s, p50 {figures['rtt_us']['p50']:.0f} us")
     # one ping per period, as the realtime plant publishes: the floor of its latency
-    paced = measure(plan.pingpong_seconds, True, period=PACED_PERIOD, priority=priority)
+    paced = measure(plan.pingpong_seconds, True, period=PACED_PERIOD,
+                    priority=default_rt_priority())
     results["paced"] = paced
     say(f"ping-pong (paced at {PACED_PERIOD * 1e3:g} ms): rtt p50/p99 "
         f"{paced['rtt_us']['p50']:.0f}/{paced['rtt_us']['p99']:.0f} us, {paced['late']} late")
@@ -155,9 +156,11 @@ def bench_graph(plan: Plan, pingpong: dict, say, workdir: Path) -> tuple[dict, d
     startups = []
     lockstep = {"scenario": SCENARIO, "controller": CONTROLLER,
                 "duration_s": plan.graph_duration, "repeats": plan.graph_repeats}
-    # exo run's default scheduling (SCHED_FIFO 50 where permitted), then normal scheduling
-    for key, recording, priority in (("no_recording", False, None), ("recording", True, None),
-                                     ("normal_scheduling", False, 0)):
+    # exo run's default scheduling for lockstep (normal), then SCHED_FIFO where permitted
+    variants = [("no_recording", False, None), ("recording", True, None)]
+    if default_rt_priority():
+        variants.append(("sched_fifo", False, DEFAULT_RT_PRIORITY))
+    for key, recording, priority in variants:
         rates = []
         for i in range(plan.graph_repeats):
             out = workdir / f"lockstep_{key}_{i}"
@@ -269,12 +272,14 @@ def table(document: dict) -> str:
         ("lockstep real-time factor, recording", f"{rtf_bag:.2f}", "",
          f"ceiling {ls['ceiling_real_time_factor']:.2f}",
          f"{ls['fraction_of_ceiling_recording']:.0%} of ceiling"),
-        ("lockstep real-time factor, normal scheduling",
-         f"{ls['normal_scheduling']['real_time_factor']['median']:.2f}", "",
-         f"ceiling {ls['ceiling_real_time_factor']:.2f}", ""),
+
         ("start-up to connected graph, s", f"{st['startup_s']['median']:.2f}",
          f"<= {st['goal_s']:g}", "", f"max {st['startup_s']['max']:.2f}"),
     ]
+    if "sched_fifo" in ls:
+        rows.append((f"lockstep real-time factor, SCHED_FIFO {DEFAULT_RT_PRIORITY}",
+                     f"{ls['sched_fifo']['real_time_factor']['median']:.2f}", "",
+                     f"ceiling {ls['ceiling_real_time_factor']:.2f}", ""))
     for label, run in (("realtime, normal scheduling", rt),
                        (f"realtime, SCHED_FIFO {DEFAULT_RT_PRIORITY}", rt["sched_fifo"])):
         if "refused" in run:

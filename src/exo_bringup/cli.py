@@ -87,7 +87,7 @@ def _parser() -> argparse.ArgumentParser:
                      help="run exo_plant and exo_controller under SCHED_FIFO priority N "
                           "(1-99; needs root, CAP_SYS_NICE or RLIMIT_RTPRIO), 0 for normal "
                           "scheduling "
-                          "(default: 50 where permitted, else 0)")
+                          "(default: 50 in realtime mode where permitted, else 0)")
     run.add_argument("--out", type=Path, metavar="DIR",
                      help="output directory (default: results/run/SCENARIO_CONTROLLER_MODE)")
 

@@ -72,7 +72,8 @@ class RunRequest:
     bag: Path | None = None
     out: Path = Path("results/run")
     # SCHED_FIFO priority (1-99) of the critical path, the plant and the controller; 0 for
-    # normal scheduling; None: DEFAULT_RT_PRIORITY where it is permitted, else 0
+    # normal scheduling; None: in realtime mode DEFAULT_RT_PRIORITY where it is permitted,
+    # else (and in lockstep) 0
     realtime_priority: int | None = None
 
 
@@ -143,7 +144,10 @@ def _realtime_priority(request: RunRequest) -> int:
             raise ValueError(f"--rt-priority: expected an integer in 0..99, got "
                              f"{request.realtime_priority!r}")
         return request.realtime_priority
-    return default_rt_priority()
+    # lockstep runs as fast as it can: under SCHED_FIFO the plant and the controller then
+    # starve the recorder and the metrics node on a busy machine (a bag lost 184 of 8000
+    # samples so), so lockstep asks for it only when told to
+    return default_rt_priority() if request.mode == "realtime" else 0
 
 
 def stop_children(children: list[_Child]) -> None:

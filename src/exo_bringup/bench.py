@@ -276,10 +276,10 @@ def table(document: dict) -> str:
         ("start-up to connected graph, s", f"{st['startup_s']['median']:.2f}",
          f"<= {st['goal_s']:g}", "", f"max {st['startup_s']['max']:.2f}"),
     ]
-    if "sched_fifo" in ls:
-        rows.append((f"lockstep real-time factor, SCHED_FIFO {DEFAULT_RT_PRIORITY}",
-                     f"{ls['sched_fifo']['real_time_factor']['median']:.2f}", "",
-                     f"ceiling {ls['ceiling_real_time_factor']:.2f}", ""))
+    if "sched_fifo" in ls:  # after the other lockstep rows
+        rows.insert(-1, (f"lockstep real-time factor, SCHED_FIFO {DEFAULT_RT_PRIORITY}",
+                         f"{ls['sched_fifo']['real_time_factor']['median']:.2f}", "",
+                         f"ceiling {ls['ceiling_real_time_factor']:.2f}", ""))
     for label, run in (("realtime, normal scheduling", rt),
                        (f"realtime, SCHED_FIFO {DEFAULT_RT_PRIORITY}", rt["sched_fifo"])):
         if "refused" in run:

@@ -162,3 +162,41 @@ def test_an_invalid_rt_priority_is_refused_in_one_line(value):
     assert result.returncode == 2
     assert result.stderr.strip() == (f"exo: error: run: argument --rt-priority: expected "
                                       f"an integer in 0..99, got {value!r} (see exo run --help)")
+
+
+def test_a_stride_blend_longer_than_its_period_is_refused_at_load(config):
+    path = config / "scenarios" / "bad_stride.yaml"
+    path.write_text("exo_trajectory:\n  ros__parameters:\n    profile: cga_stride\n"
+                    "    stride: {period: 1.0, blend: 2.0}\n")
+    _assert_one_line_error(_exo("offline", "--scenario", "bad_stride", config=config),
+                           str(path), "exo_trajectory.stride.blend")
+
+
+def test_controller_limits_in_the_wrong_order_are_refused_at_load(config):
+    path = config / "scenarios" / "paper_nominal.yaml"
+    path.write_text(path.read_text() + "exo_controller:\n  ros__parameters:\n"
+                    "    limits: {position_min: [1.0, -1.0], position_max: [0.5, 0.0]}\n")
+    _assert_one_line_error(_exo("offline", "--scenario", "paper_nominal", config=config),
+                           str(path), "exo_controller.limits.position_min")
+
+
+@pytest.mark.parametrize("module, parameters, fragment", [
+    ("exo_trajectory.node", "profile: cga_stride\n    stride: {period: 1.0, blend: 2.0}",
+     "stride.blend"),
+    ("exo_controller.node", "eso: {discretization: euler, bandwidth: [3000.0, 98.0]}",
+     "w0 * dt < 1"),
+    ("exo_plant.node", "dt: 0.0", "dt"),
+])
+def test_a_node_started_alone_refuses_bad_parameters_in_one_line(tmp_path, module, parameters,
+                                                                 fragment):
+    """What a user of a full ROS 2 install sees starting a node with a bad file."""
+    node = module.split(".")[0]
+    params = tmp_path / "bad.yaml"
+    params.write_text(f"{node}:\n  ros__parameters:\n    {parameters}\n")
+    env = dict(os.environ, ROS_DOMAIN_ID="0", ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    result = subprocess.run([sys.executable, "-m", module, "--ros-args", "--params-file",
+                             str(params)], capture_output=True, text=True, env=env, timeout=60)
+    assert result.returncode == 2, result.stderr
+    lines = [line for line in result.stderr.strip().splitlines() if line.startswith("error:")]
+    assert len(lines) == 1 and "Traceback" not in result.stderr, result.stderr
+    assert fragment in lines[0]

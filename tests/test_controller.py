@@ -1,5 +1,6 @@
 """PD-ADRC and SM-ADRC: closed-loop poles, saturation, switching, rules, refusals."""
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -207,6 +208,16 @@ def test_retune_refuses_invalid_or_structural_changes(parameter, value):
     with pytest.raises(ParameterError):
         controller.retune(parameter, value)
     assert controller.gains == AdrcGains()
+
+
+def test_retune_refuses_a_bandwidth_that_makes_an_euler_observer_unstable():
+    gains = replace(AdrcGains(), eso_discretization="euler")
+    controller = AdrcController(gains, "pd_adrc", dt=DT)
+    with pytest.raises(ParameterError, match="w0 \\* dt < 1"):
+        controller.retune("eso.bandwidth", [1.0 / DT, 98.0])
+    assert controller.gains == gains
+    controller.retune("eso.bandwidth", [0.9 / DT, 98.0])
+    assert controller.gains.eso_bandwidth == (0.9 / DT, 98.0)
 
 
 def test_a_diverged_observer_raises_instead_of_returning_a_torque():

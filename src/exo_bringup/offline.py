@@ -147,7 +147,7 @@ def run_offline(scenario: Scenario, controller_type: str | None = None,
     safety = SafetyMonitor(*limits_from_params(scenario.parameters["exo_controller"]))
     law = controller_type or scenario.controller.controller_type
     controller = AdrcController(scenario.controller.gains, law,
-                                scenario.controller.nominal_model)
+                                scenario.controller.nominal_model, dt)
     plant = PlantSimulator.from_config(scenario.plant)
     plant.reset(*initial_state(scenario, profile))
     metrics = MetricsAccumulator(dt)

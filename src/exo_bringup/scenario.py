@@ -26,7 +26,11 @@ from exo_controller.params import CONTROLLER_NODE_PARAM_SPECS
 from exo_metrics.params import METRICS_PARAM_SPECS
 from exo_plant.params import PLANT_NODE_PARAM_SPECS
 from exo_plant.simulator import PlantConfig
-from exo_trajectory.params import TRAJECTORY_NODE_PARAM_SPECS, TrajectoryConfig
+from exo_trajectory.params import (
+    TRAJECTORY_NODE_PARAM_SPECS,
+    TrajectoryConfig,
+    limits_from_params,
+)
 
 NODE_SPECS = {
     "exo_plant": PLANT_NODE_PARAM_SPECS,
@@ -185,6 +189,8 @@ def load_scenario(name: str, overrides: dict[str, dict[str, object]] | None = No
             core = {spec.name for spec in factory.SPECS}
             configs[node] = factory.from_params(
                 {k: v for k, v in resolved[node].items() if k in core})
+            if node == "exo_controller":  # its safety monitor's limits
+                limits_from_params(resolved[node])
         except ParameterError as err:
             source = origin.get((node, err.name), str(files[-1]))
             raise ScenarioError(f"{source}: {node}.{err.name}: {err.reason}") from None

@@ -302,8 +302,8 @@ def run_node(make_node, args=None) -> int:
     try:
         try:
             node = make_node()
-        except StartRefused as err:
-            print(f"error: {err}", file=sys.stderr)
+        except (StartRefused, ParameterError) as err:  # ParameterError: a core's check
+            print(f"error: {err}", file=sys.stderr)   # across parameters
             return START_REFUSED
         executor = SingleThreadedExecutor()
         executor.add_node(node)

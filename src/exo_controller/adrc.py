@@ -128,21 +128,35 @@ class ControllerConfig:
     @classmethod
     def from_params(cls, values: dict) -> "ControllerConfig":
         r = resolve(CONTROLLER_PARAM_SPECS, values)
-        if r["eso.discretization"] == "euler" and max(r["eso.bandwidth"]) * r["dt"] >= 1.0:
-            raise ParameterError("eso.bandwidth", "with eso.discretization euler, expected "
-                                 "w0 * dt < 1 (its poles are at 1 - w0 dt), got w0 * dt = "
-                                 f"{max(r['eso.bandwidth']) * r['dt']:g}")
+        gains = AdrcGains.from_resolved(r)
+        check_observer_stability(gains, r["dt"])
         nominal = PlantParams(**{s.name.removeprefix("nominal_model."): r[s.name]
                                  for s in NOMINAL_MODEL_PARAM_SPECS})
-        return cls(r["controller_type"], r["dt"], AdrcGains.from_resolved(r), nominal)
+        return cls(r["controller_type"], r["dt"], gains, nominal)
+
+
+def check_observer_stability(gains: AdrcGains, dt: float) -> None:
+    """Refuse (ParameterError) a forward-Euler observer that is unstable at period dt.
+
+    Its poles are at 1 - w0 dt, so w0 dt >= 1 diverges; the ZOH observer's poles
+    exp(-w0 dt) are stable for every w0 > 0.
+    """
+    if gains.eso_discretization == "euler" and max(gains.eso_bandwidth) * dt >= 1.0:
+        raise ParameterError("eso.bandwidth", "with eso.discretization euler, expected "
+                             "w0 * dt < 1 (its poles are at 1 - w0 dt), got w0 * dt = "
+                             f"{max(gains.eso_bandwidth) * dt:g}")
 
 
 class AdrcController:
     """Two-joint ADRC with a switchable law (see module docstring)."""
 
     def __init__(self, gains: AdrcGains, controller_type: str = "pd_adrc",
-                 nominal_model: PlantParams | None = None):
+                 nominal_model: PlantParams | None = None, dt: float | None = None):
+        """dt, when given, is the period the gains must stay stable at (retune checks it)."""
         self.gains = gains.validate()
+        self.period = dt
+        if dt is not None:
+            check_observer_stability(gains, dt)
         self.switch(controller_type)
         self.nominal = ExoskeletonModel(nominal_model)
         self.observers = (DiscreteESO(gains.eso_bandwidth[0], gains.eso_discretization),
@@ -152,7 +166,7 @@ class AdrcController:
 
     @classmethod
     def from_config(cls, config: ControllerConfig) -> "AdrcController":
-        return cls(config.gains, config.controller_type, config.nominal_model)
+        return cls(config.gains, config.controller_type, config.nominal_model, config.dt)
 
     def reset(self) -> None:
         """Forget observer state and torque history; the law is kept."""
@@ -165,7 +179,8 @@ class AdrcController:
         """Change one gain by its parameter name (e.g. ``pd.kp``) from the next tick.
 
         The observers keep their state; a new ``eso.bandwidth`` changes their gains.
-        Raises ParameterError (nothing changed) for an invalid value or a
+        Raises ParameterError (nothing changed) for an invalid value, a bandwidth
+        that makes an Euler observer unstable at the controller's period, or a
         structural parameter (``b0_mode``, ``eso.discretization``).
         """
         fields_by_param = {p: f for f, p in AdrcGains._PARAMS.items()}
@@ -174,6 +189,8 @@ class AdrcController:
         field = fields_by_param[parameter]
         gains = replace(self.gains, **{field: tuple(value) if isinstance(value, list)
                                        else value}).validate()
+        if self.period is not None:
+            check_observer_stability(gains, self.period)
         self.gains = gains
         for observer, bandwidth in zip(self.observers, gains.eso_bandwidth, strict=False):
             observer.retune(bandwidth)

@@ -75,8 +75,10 @@ class TrajectoryConfig:
     def from_params(cls, values: dict) -> "TrajectoryConfig":
         r = resolve(TRAJECTORY_PARAM_SPECS, values)
         limits, enforce = limits_from_params(r)
-        return cls(r["profile"], r["duration"], r["stride.period"], r["stride.blend"],
-                   limits, enforce)
+        config = cls(r["profile"], r["duration"], r["stride.period"], r["stride.blend"],
+                     limits, enforce)
+        config.make_profile()  # the profile's own checks across parameters (stride.blend)
+        return config
 
     def make_profile(self):
         return make_profile(self.profile_name, self.period, self.blend)

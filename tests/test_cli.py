@@ -200,3 +200,11 @@ def test_a_node_started_alone_refuses_bad_parameters_in_one_line(tmp_path, modul
     lines = [line for line in result.stderr.strip().splitlines() if line.startswith("error:")]
     assert len(lines) == 1 and "Traceback" not in result.stderr, result.stderr
     assert fragment in lines[0]
+
+
+def test_a_negative_payload_mass_is_refused(config):
+    path = config / "scenarios" / "negative_payload.yaml"
+    path.write_text("exo_plant:\n  ros__parameters:\n"
+                    "    disturbance: {type: payload, magnitude: -50.0}\n")
+    _assert_one_line_error(_exo("offline", "--scenario", "negative_payload", config=config),
+                           str(path), "exo_plant.disturbance.magnitude", ">= 0")

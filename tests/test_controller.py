@@ -202,7 +202,8 @@ def test_retune_changes_a_gain_from_the_next_tick_and_keeps_the_observers():
 
 
 @pytest.mark.parametrize("parameter, value", [("pd.kp", [-1.0, 1.0]), ("b0_mode", "scalar"),
-                                              ("eso.discretization", "euler"), ("nonsense", 1)])
+                                              ("eso.discretization", "euler"), ("nonsense", 1),
+                                              ("torque_limit", [600.0, 600.0])])
 def test_retune_refuses_invalid_or_structural_changes(parameter, value):
     controller = AdrcController(AdrcGains(), "pd_adrc")
     with pytest.raises(ParameterError):

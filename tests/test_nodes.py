@@ -121,6 +121,13 @@ def test_structural_parameters_are_read_only(graph):
     assert descriptor.read_only and "'scalar'" in descriptor.additional_constraints
 
 
+def test_the_plant_model_cannot_be_changed_while_it_runs(graph):
+    plant = graph.add(PlantNode(context=graph.context))
+    (result,) = plant.set_parameters([Parameter("model.m1", value=20.0)])
+    assert not result.successful
+    assert plant.get_parameter("model.m1").value == plant.sim.model.params.m1 == 8.0
+
+
 def test_a_gain_out_of_range_is_refused_at_run_time(graph):
     controller = graph.add(ControllerNode(context=graph.context))
     (result,) = controller.set_parameters([Parameter("pd.kp", value=[600.0, -5.0])])

@@ -65,8 +65,11 @@ GAIN_PARAM_SPECS = (
               choices=SWITCHING),
     _pair("sm.boundary_layer", [1.0, 1.0],
           "[hip, knee] phi of sat/tanh switching, rad/s"),
-    _pair("torque_limit", [500.0, 500.0], "[hip, knee] torque saturation, N m"),
+    # read_only: a safety bound of the actuators, not a gain to tune live
+    _pair("torque_limit", [500.0, 500.0], "[hip, knee] torque saturation, N m",
+          read_only=True),
 )
+READ_ONLY_GAINS = frozenset(s.name for s in GAIN_PARAM_SPECS if s.read_only)
 NOMINAL_MODEL_PARAM_SPECS = tuple(
     ParamSpec("nominal_" + s.name, s.type, s.default, "controller's nominal model: "
               + s.description, low=s.low, high=s.high, low_open=s.low_open,
@@ -181,10 +184,10 @@ class AdrcController:
         The observers keep their state; a new ``eso.bandwidth`` changes their gains.
         Raises ParameterError (nothing changed) for an invalid value, a bandwidth
         that makes an Euler observer unstable at the controller's period, or a
-        structural parameter (``b0_mode``, ``eso.discretization``).
+        read-only one (``b0_mode``, ``eso.discretization``, ``torque_limit``).
         """
         fields_by_param = {p: f for f, p in AdrcGains._PARAMS.items()}
-        if parameter in ("b0_mode", "eso.discretization") or parameter not in fields_by_param:
+        if parameter in READ_ONLY_GAINS or parameter not in fields_by_param:
             raise ParameterError(parameter, "cannot be changed while running")
         field = fields_by_param[parameter]
         gains = replace(self.gains, **{field: tuple(value) if isinstance(value, list)

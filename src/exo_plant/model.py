@@ -24,7 +24,7 @@ is the scalar fast path the 1 kHz loop uses (same arithmetic, no arrays).
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass, fields
+from dataclasses import dataclass, fields
 
 import numpy as np
 
@@ -77,13 +77,10 @@ class PlantParams:
             raise ParameterError(path, "expected a mapping of model parameters")
         return cls.from_dict(values)
 
-    def as_dict(self) -> dict:
-        return asdict(self)
-
-
-_LENGTH = dict(type="double", low=0.0, low_open=True, high=10.0)
-_MASS = dict(type="double", low=0.0, low_open=True, high=1000.0)
-_INERTIA = dict(type="double", low=0.0, low_open=True, high=100.0)
+# The model is structure: read_only, as a parameter the running plant ignored would lie.
+_LENGTH = dict(type="double", low=0.0, low_open=True, high=10.0, read_only=True)
+_MASS = dict(type="double", low=0.0, low_open=True, high=1000.0, read_only=True)
+_INERTIA = dict(type="double", low=0.0, low_open=True, high=100.0, read_only=True)
 MODEL_PARAM_SPECS = (
     ParamSpec("model.variant", "string", "paper",
               "paper: Eq. 3-5 as printed; textbook: the two typos fixed",
@@ -98,7 +95,8 @@ MODEL_PARAM_SPECS = (
     ParamSpec("model.m2", default=3.72, description="shank mass, kg", **_MASS),
     ParamSpec("model.I1", default=0.42, description="thigh inertia, kg m^2", **_INERTIA),
     ParamSpec("model.I2", default=0.07, description="shank inertia, kg m^2", **_INERTIA),
-    ParamSpec("model.g", "double", 9.8, "gravity, m/s^2", low=0.0, high=100.0),
+    ParamSpec("model.g", "double", 9.8, "gravity, m/s^2", low=0.0, high=100.0,
+              read_only=True),
 )
 
 

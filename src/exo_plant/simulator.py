@@ -34,6 +34,19 @@ class Disturbance:
     start_time: float = 0.0
     magnitude: float = 0.0
 
+    def __post_init__(self):
+        if self.type not in DISTURBANCE_TYPES:
+            raise ParameterError("disturbance.type", "expected one of "
+                                 f"{', '.join(DISTURBANCE_TYPES)}, got {self.type!r}")
+        if self.joint not in JOINTS:
+            raise ParameterError("disturbance.joint",
+                                 f"expected one of {', '.join(JOINTS)}, got {self.joint!r}")
+        if not (math.isfinite(self.start_time) and math.isfinite(self.magnitude)):
+            raise ParameterError("disturbance", "expected finite start_time and magnitude")
+        if self.type == "payload" and self.magnitude < 0.0:
+            raise ParameterError("disturbance.magnitude", "with disturbance.type payload (a "
+                                 f"mass, kg), expected a number >= 0, got {self.magnitude!r}")
+
     def torque(self, model: ExoskeletonModel, q1: float, q2: float) -> tuple[float, float]:
         """d for an active disturbance at configuration q."""
         if self.type == "step_torque":

@@ -7,7 +7,7 @@ import sys
 
 import pytest
 
-from exo_bringup.scenario import config_dir
+from exo_bringup.scenario import config_dir, load_scenario
 
 EXO = [sys.executable, "-m", "exo_bringup"]
 
@@ -208,3 +208,9 @@ def test_a_negative_payload_mass_is_refused(config):
                     "    disturbance: {type: payload, magnitude: -50.0}\n")
     _assert_one_line_error(_exo("offline", "--scenario", "negative_payload", config=config),
                            str(path), "exo_plant.disturbance.magnitude", ">= 0")
+
+
+def test_exponent_numbers_are_doubles_as_ros_2_reads_them(config):
+    path = config / "scenarios" / "exponents.yaml"
+    path.write_text("exo_controller:\n  ros__parameters:\n    pd: {kp: [6e2, 6.0E2]}\n")
+    assert load_scenario("exponents", directory=config).controller.gains.kp == (600.0, 600.0)

@@ -15,6 +15,7 @@ A scenario file's first comment line ``# description: ...`` is what
 from __future__ import annotations
 
 import os
+import re
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -60,6 +61,13 @@ def _unique_mapping(loader, node, deep=False):
 
 
 _UniqueKeyLoader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, _unique_mapping)
+# ROS 2's parameter parser reads 1e-6 and 2E3 as doubles; PyYAML's YAML 1.1 rules read
+# them as strings (its floats need a dot and a signed exponent). Integers still match
+# PyYAML's own rule first.
+_UniqueKeyLoader.add_implicit_resolver(
+    "tag:yaml.org,2002:float",
+    re.compile(r"^[-+]?(?:[0-9]+(?:\.[0-9]*)?|\.[0-9]+)(?:[eE][-+]?[0-9]+)?$"),
+    list("-+0123456789."))
 
 
 class ScenarioError(ValueError):

@@ -214,3 +214,13 @@ def test_exponent_numbers_are_doubles_as_ros_2_reads_them(config):
     path = config / "scenarios" / "exponents.yaml"
     path.write_text("exo_controller:\n  ros__parameters:\n    pd: {kp: [6e2, 6.0E2]}\n")
     assert load_scenario("exponents", directory=config).controller.gains.kp == (600.0, 600.0)
+
+
+@pytest.mark.parametrize("node, key, value", [("exo_plant", "duration", "1.0"),
+                                              ("exo_plant", "mode", "realtime"),
+                                              ("exo_controller", "publish_observer", "true")])
+def test_a_parameter_set_by_exo_run_is_refused_in_a_scenario_file(config, node, key, value):
+    path = config / "scenarios" / "run_owned.yaml"
+    path.write_text(f"{node}:\n  ros__parameters:\n    {key}: {value}\n")
+    _assert_one_line_error(_exo("offline", "--scenario", "run_owned", config=config),
+                           str(path), f"{node}.{key}", "set for each run by")

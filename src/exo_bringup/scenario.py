@@ -42,6 +42,15 @@ NODE_SPECS = {
 WILDCARD = "/**"
 # Parameters every rclpy node declares itself.
 ROS_BUILTIN_PARAMS = ("use_sim_time",)
+# Set by `exo run` for each run (its generated parameter file): a scenario file's value
+# would be silently overridden, so it is refused with what sets it instead.
+SET_BY_EXO_RUN = {
+    ("exo_plant", "mode"): "--mode",
+    ("exo_plant", "duration"): "exo_trajectory.duration or --duration",
+    ("exo_plant", "lockstep.hold_at"): "--switch",
+    ("exo_controller", "publish_observer"): "--bag",
+    **{(node, "use_sim_time"): "--mode" for node in NODE_SPECS},
+}
 DEFAULTS_FILE = "exo_defaults.yaml"
 
 
@@ -176,6 +185,10 @@ def load_scenario(name: str, overrides: dict[str, dict[str, object]] | None = No
                     where = "any node" if node == WILDCARD else node
                     raise ScenarioError(f"{path}: {node}.{key}: not a parameter of {where}")
                 for target in takers:
+                    if (target, key) in SET_BY_EXO_RUN:
+                        raise ScenarioError(f"{path}: {target}.{key}: set for each run by "
+                                            f"{SET_BY_EXO_RUN[(target, key)]}, not by a "
+                                            "scenario file")
                     merged[target][key] = value
                     origin[(target, key)] = str(path)
     for node, params in (overrides or {}).items():

@@ -224,3 +224,13 @@ def test_a_parameter_set_by_exo_run_is_refused_in_a_scenario_file(config, node, 
     path.write_text(f"{node}:\n  ros__parameters:\n    {key}: {value}\n")
     _assert_one_line_error(_exo("offline", "--scenario", "run_owned", config=config),
                            str(path), f"{node}.{key}", "set for each run by")
+
+
+def test_a_diverging_closed_loop_exits_1_and_says_so(config):
+    path = config / "scenarios" / "diverging.yaml"
+    path.write_text("exo_controller:\n  ros__parameters:\n"
+                    "    b0: [0.000001, 0.000001]\n    torque_limit: [1.0e9, 1.0e9]\n")
+    result = _exo("offline", "--scenario", "diverging", config=config)
+    assert result.returncode == 1
+    assert result.stderr.strip().splitlines() == [result.stderr.strip()]
+    assert "diverged" in result.stderr and "non-finite at t =" in result.stderr

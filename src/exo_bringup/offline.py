@@ -20,6 +20,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from exo_controller.adrc import CONTROLLER_TYPES, AdrcController
+from exo_controller.errors import DivergenceError
 from exo_controller.safety import SafetyMonitor
 from exo_metrics.accumulator import MetricsAccumulator
 from exo_plant.simulator import PlantSimulator
@@ -163,36 +164,44 @@ def run_offline(scenario: Scenario, controller_type: str | None = None,
     applied1 = applied2 = 0.0
     errors = [] if trace else None
     start = wallclock.perf_counter()
-    for first in range(0, samples, REFERENCE_BLOCK):
-        # the reference a block at a time, vectorised, as the trajectory node sends it
-        block = profile.sample_many(np.arange(first, min(first + REFERENCE_BLOCK, samples))
-                                    * dt).tolist()
-        for k, ref in enumerate(block, first):
-            t = k * dt
-            q1, q2 = plant.q1, plant.q2
-            update(ref[0] - q1, ref[3] - q2, applied1, applied2)
-            if errors is not None:
-                errors.append((ref[0] - q1, ref[3] - q2))
-            if not safety.check(t, q1, q2, plant.dq1, plant.dq2):
-                u1 = u2 = 0.0  # latched fault: safe torque off
-            elif k == next_switch:
-                before = controller.torque
-                _, group = pending.pop()
-                for switch in group:
-                    controller.switch(switch.controller_type)
-                next_switch = pending[-1][0] if pending else samples
-                u1, u2 = compute(q1, q2, ref, dt)
-                for switch in group:
-                    switch_log.append({"requested_time": switch.time,
-                                       "to": switch.controller_type, "accepted": True,
-                                       "time": t, "torque_step": {"hip": u1 - before[0],
-                                                                  "knee": u2 - before[1]}})
-            else:
-                u1, u2 = compute(q1, q2, ref, dt)
-            step(u1, u2)
-            applied1, applied2 = u1, u2
-            if progress is not None and k % report_every == 0:
-                progress(t, duration)
+    try:
+        for first in range(0, samples, REFERENCE_BLOCK):
+            # the reference a block at a time, vectorised, as the trajectory node sends it
+            block = profile.sample_many(np.arange(first, min(first + REFERENCE_BLOCK, samples))
+                                        * dt).tolist()
+            for k, ref in enumerate(block, first):
+                t = k * dt
+                q1, q2 = plant.q1, plant.q2
+                update(ref[0] - q1, ref[3] - q2, applied1, applied2)
+                if errors is not None:
+                    errors.append((ref[0] - q1, ref[3] - q2))
+                if not safety.check(t, q1, q2, plant.dq1, plant.dq2):
+                    u1 = u2 = 0.0  # latched fault: safe torque off
+                elif k == next_switch:
+                    before = controller.torque
+                    _, group = pending.pop()
+                    for switch in group:
+                        controller.switch(switch.controller_type)
+                    next_switch = pending[-1][0] if pending else samples
+                    u1, u2 = compute(q1, q2, ref, dt)
+                    for switch in group:
+                        switch_log.append({"requested_time": switch.time,
+                                           "to": switch.controller_type, "accepted": True,
+                                           "time": t, "torque_step": {"hip": u1 - before[0],
+                                                                      "knee": u2 - before[1]}})
+                else:
+                    u1, u2 = compute(q1, q2, ref, dt)
+                step(u1, u2)
+                applied1, applied2 = u1, u2
+                if progress is not None and k % report_every == 0:
+                    progress(t, duration)
+    except ValueError:
+        # the metrics refuse a non-finite sample first when the plant's state diverged
+        state = (plant.q1, plant.q2, plant.dq1, plant.dq2)
+        if all(math.isfinite(x) for x in state):
+            raise
+        raise DivergenceError(f"the plant's state became non-finite at t = {k * dt:.3f} s "
+                              f"(q, q' = {state})") from None
     wall = wallclock.perf_counter() - start
     fault = ({"time": safety.fault_time, "reason": safety.fault} if safety.fault else None)
     return RunResult(scenario.name, law, dt, samples, metrics.result(), wall,

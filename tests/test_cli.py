@@ -4,6 +4,7 @@ import os
 import shutil
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 
@@ -189,13 +190,14 @@ def test_controller_limits_in_the_wrong_order_are_refused_at_load(config):
 ])
 def test_a_node_started_alone_refuses_bad_parameters_in_one_line(tmp_path, module, parameters,
                                                                  fragment):
-    """What a user of a full ROS 2 install sees starting a node with a bad file."""
+    """What a user sees starting a node's executable with a bad parameter file."""
     node = module.split(".")[0]
     params = tmp_path / "bad.yaml"
     params.write_text(f"{node}:\n  ros__parameters:\n    {parameters}\n")
     env = dict(os.environ, ROS_DOMAIN_ID="0", ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
-    result = subprocess.run([sys.executable, "-m", module, "--ros-args", "--params-file",
-                             str(params)], capture_output=True, text=True, env=env, timeout=60)
+    executable = Path(sys.executable).parent / node  # the node's console script
+    result = subprocess.run([str(executable), "--ros-args", "--params-file", str(params)],
+                            capture_output=True, text=True, env=env, timeout=60)
     assert result.returncode == 2, result.stderr
     lines = [line for line in result.stderr.strip().splitlines() if line.startswith("error:")]
     assert len(lines) == 1 and "Traceback" not in result.stderr, result.stderr

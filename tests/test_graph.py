@@ -169,35 +169,36 @@ def _kill_controller(process, tmp_path) -> str:
     return stderr
 
 
-def _bag_states(bag):
-    """(stamp ns, effort) of every /joint_states in the bag, read with the mcap reader."""
+def _bag_joint_states(bag, topic="/joint_states"):
+    """(stamp ns, effort) of every JointState on topic in the bag, read with the mcap reader."""
     (path,) = bag.glob("*.mcap")
     with open(path, "rb") as stream:
         reader = make_reader(stream, decoder_factories=[DecoderFactory()])
         return [(msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec, tuple(msg.effort))
-                for _, _, _, msg in reader.iter_decoded_messages(topics=["/joint_states"])]
+                for _, _, _, msg in reader.iter_decoded_messages(topics=[topic])]
 
 
 def test_a_killed_node_ends_the_run_with_a_one_line_reason_and_no_process_left(tmp_path):
     process = _start_exo_run(tmp_path, "--bag", str(tmp_path / "bag"))
     _kill_controller(process, tmp_path)
-    stamps = [stamp for stamp, _ in _bag_states(tmp_path / "bag")]  # readable up to the fault
+    stamps = [stamp for stamp, _ in _bag_joint_states(tmp_path / "bag")]  # readable up to the fault
     assert len(stamps) > 100 and stamps == sorted(stamps)
 
 
 def test_in_realtime_a_killed_controller_gives_zero_torque_before_the_run_stops(tmp_path):
     process = _start_exo_run(tmp_path, "--mode", "realtime", "--bag", str(tmp_path / "bag"))
     _kill_controller(process, tmp_path)
-    states = _bag_states(tmp_path / "bag")
+    states = _bag_joint_states(tmp_path / "bag")
     stamps = [stamp for stamp, _ in states]
     assert len(stamps) > 100 and stamps == sorted(stamps)
-    last_driven = max((i for i, (_, effort) in enumerate(states) if effort != (0.0, 0.0)),
-                      default=-1)
-    assert last_driven > 0, "no sample carried a controller's torque"
-    after = states[last_driven + 1:]
-    # the watchdog's zero torque from command_timeout (20 ms) after the last command on,
-    # recorded for the orchestrator's aftermath (250 ms)
-    assert len(after) > 100 and all(effort == (0.0, 0.0) for _, effort in after)
+    assert any(effort != (0.0, 0.0) for _, effort in states), "no torque was ever applied"
+    last_command = _bag_joint_states(tmp_path / "bag", "/joint_command")[-1][0]
+    # zero torque from the tick after command_timeout (20 ms) without a command; a sample
+    # carries the torque applied up to it, and its tick may run up to a period late
+    cut_off = last_command + (20 + 3) * 10**6
+    after = [effort for stamp, effort in states if stamp > cut_off]
+    assert len(after) > 100, "too little recorded after the controller died"  # aftermath
+    assert all(effort == (0.0, 0.0) for effort in after)
     plant_log = (tmp_path / "out" / "logs" / "exo_plant.log").read_text()
     assert "safe torque off" in plant_log
 
@@ -206,8 +207,29 @@ def test_sigterm_stops_the_run_and_every_node(tmp_path):
     process = _start_exo_run(tmp_path)
     process.send_signal(signal.SIGTERM)
     _, stderr = process.communicate(timeout=60)
-    assert process.returncode == 130
+    assert process.returncode == 128 + signal.SIGTERM
     assert "interrupted (SIGTERM)" in stderr and "Traceback" not in stderr
+    assert _children_of(tmp_path / "out") == []
+
+
+def test_ctrl_c_stops_the_run_and_its_bag_stays_readable(tmp_path):
+    process = _start_exo_run(tmp_path, "--bag", str(tmp_path / "bag"))
+    process.send_signal(signal.SIGINT)
+    _, stderr = process.communicate(timeout=60)
+    assert process.returncode == 128 + signal.SIGINT
+    assert "interrupted (SIGINT)" in stderr and "Traceback" not in stderr
+    assert _children_of(tmp_path / "out") == []
+    stamps = [stamp for stamp, _ in _bag_joint_states(tmp_path / "bag")]
+    assert len(stamps) > 100 and stamps == list(range(0, len(stamps) * 10**6, 10**6))
+
+
+def test_a_killed_exo_run_leaves_no_node_behind(tmp_path):
+    process = _start_exo_run(tmp_path)
+    process.kill()
+    process.communicate(timeout=10)
+    deadline = time.monotonic() + 10  # each node polls its parent every 0.25 s
+    while _children_of(tmp_path / "out") and time.monotonic() < deadline:
+        time.sleep(0.1)
     assert _children_of(tmp_path / "out") == []
 
 

@@ -18,7 +18,6 @@ from .report import metrics_table, write_metrics_json
 from .scenario import ScenarioError, config_dir, describe, list_scenarios, load_scenario
 
 USAGE_ERROR = 2
-INTERRUPTED = 130
 
 
 class UsageError(Exception):
@@ -371,9 +370,10 @@ def main(argv: list[str] | None = None) -> int:
         print(f"exo: error: {err}", file=sys.stderr)
         return USAGE_ERROR
     except KeyboardInterrupt as stop:
-        print(f"\nexo: interrupted ({stop.args[0] if stop.args else 'SIGINT'}); "
-              "every process of the run was stopped", file=sys.stderr)
-        return INTERRUPTED
+        name = stop.args[0] if stop.args else "SIGINT"
+        print(f"\nexo: interrupted ({name}); every process of the run was stopped",
+              file=sys.stderr)
+        return 128 + signal.Signals[name]  # the shell's convention: 130, 143
 
 
 if __name__ == "__main__":

@@ -25,6 +25,7 @@ import os
 import signal
 import subprocess
 import sys
+import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -32,6 +33,7 @@ from pathlib import Path
 import yaml
 
 from exo_common.realtime import RT_PRIORITY_ENV, fifo_permitted
+from exo_common.ros import PARENT_PID_ENV
 from exo_common.stamps import dt_to_ns
 from exo_trajectory.limits import check_limits
 
@@ -103,6 +105,21 @@ def _run_parameters(request: RunRequest, duration: float) -> dict:
                                                "use_sim_time": sim_time}},
         "exo_metrics": {"ros__parameters": {"use_sim_time": sim_time}},
     }
+
+
+@contextlib.contextmanager
+def _signals_ignored():
+    """SIGINT and SIGTERM ignored in the block (only the main thread can set handlers)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    saved = {signum: signal.signal(signum, signal.SIG_IGN)
+             for signum in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield
+    finally:
+        for signum, handler in saved.items():
+            signal.signal(signum, handler)
 
 
 class _Child:
@@ -230,7 +247,8 @@ class _GraphRun:
             run_file.write_text(yaml.safe_dump(_run_parameters(request, self.duration),
                                                sort_keys=False))
             ros_env = ros_environment(self.lease.domain_id)
-            env = dict(os.environ, PYTHONUNBUFFERED="1", **ros_env)
+            env = dict(os.environ, PYTHONUNBUFFERED="1", **ros_env,
+                       **{PARENT_PID_ENV: str(os.getpid())})
             env.pop(RT_PRIORITY_ENV, None)  # only the critical path gets it, from this run
             self.launched = time.perf_counter()
             self.realtime_priority = _realtime_priority(request)
@@ -257,22 +275,26 @@ class _GraphRun:
 
     # -- plumbing -------------------------------------------------------------
     def close(self) -> None:
-        """Stop everything this run started; safe to call at any point, and twice."""
-        try:
-            if self.recorder is not None:
-                self.recorder.close()
-                self.recorder = None
-        finally:
-            stop_children(self.children)
-            if self.executor is not None:
-                self.executor.shutdown()
-            if self.node is not None:
-                self.node.destroy_node()
-                self.node = None
-            if self.context is not None:
-                self.context.try_shutdown()
-            self._environment.close()
-            self.lease.release()
+        """Stop everything this run started; safe to call at any point, and twice.
+
+        A second Ctrl-C or SIGTERM meanwhile is ignored: interrupting this would leave
+        nodes running (stopping them is bounded by stop_children's escalation)."""
+        with _signals_ignored():
+            try:
+                if self.recorder is not None:
+                    self.recorder.close()
+                    self.recorder = None
+            finally:
+                stop_children(self.children)
+                if self.executor is not None:
+                    self.executor.shutdown()
+                if self.node is not None:
+                    self.node.destroy_node()
+                    self.node = None
+                if self.context is not None:
+                    self.context.try_shutdown()
+                self._environment.close()
+                self.lease.release()
 
     def record_aftermath(self) -> None:
         """Realtime, a node other than the plant failed while running: record the others

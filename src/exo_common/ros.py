@@ -9,7 +9,9 @@
 """
 from __future__ import annotations
 
+import os
 import sys
+import threading
 import time
 
 from rcl_interfaces.msg import (
@@ -259,18 +261,36 @@ class HotPath:
         return count
 
 
+# Set by `exo run` for its children: the node stops when that process is gone, so a
+# kill -9 of `exo run` leaves no node publishing behind it.
+PARENT_PID_ENV = "EXO_PARENT_PID"
+ORPHAN_POLL_S = 0.25
+
+
+def _stop_when_orphaned(parent_pid: int) -> None:
+    import rclpy
+
+    while rclpy.ok():
+        if os.getppid() != parent_pid:
+            print(f"error: the parent process {parent_pid} is gone; stopping", file=sys.stderr)
+            rclpy.try_shutdown()
+            return
+        time.sleep(ORPHAN_POLL_S)
+
+
 def run_node(make_node, args=None) -> int:
     """Create a node and serve it until shutdown; the exit status is returned.
 
     A refused start prints one line and gives 2; :class:`StopNode` from a
     callback prints its reason and gives its code. With ``EXO_RT_PRIORITY=N`` in
-    the environment the process first takes SCHED_FIFO priority N. The executor runs in a
-    second thread; the main thread serves the node's ``hot_path`` if it has one.
-    SIGINT and SIGTERM shut the context down, which ends both loops, and the
-    node is destroyed only after the executor thread has left.
+    the environment the process first takes SCHED_FIFO priority N; with
+    ``EXO_PARENT_PID=P`` it shuts down once process P is no longer its parent.
+    The executor runs in a second thread; the main thread serves the node's
+    ``hot_path`` if it has one. SIGINT and SIGTERM shut the context down, which
+    ends both loops, and the node is destroyed only after the executor thread
+    has left.
     """
     import signal
-    import threading
 
     import rclpy
     from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
@@ -299,6 +319,9 @@ def run_node(make_node, args=None) -> int:
         finally:
             rclpy.try_shutdown()
 
+    parent = os.environ.pop(PARENT_PID_ENV, None)
+    if parent:
+        threading.Thread(target=_stop_when_orphaned, args=(int(parent),), daemon=True).start()
     try:
         try:
             node = make_node()

@@ -230,7 +230,10 @@ def test_a_killed_exo_run_leaves_no_node_behind(tmp_path):
     deadline = time.monotonic() + 10  # each node polls its parent every 0.25 s
     while _children_of(tmp_path / "out") and time.monotonic() < deadline:
         time.sleep(0.1)
-    assert _children_of(tmp_path / "out") == []
+    left = _children_of(tmp_path / "out")
+    for pid in left:  # not to leave them running if the test fails
+        os.kill(pid, signal.SIGKILL)
+    assert left == []
 
 
 def test_two_runs_at_once_use_separate_domains_and_both_are_right(tmp_path):

@@ -7,13 +7,20 @@ import rclpy
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 
+from exo_bringup.domain import lease_domain
+from exo_bringup.orchestrator import environment, ros_environment
+
 
 class Graph:
-    """Nodes in one private context on a domain of their own, spun together."""
+    """Nodes in one private context, spun together, on a domain leased as exo run
+    leases one (no run or other test shares it) with the same localhost-only settings."""
 
-    def __init__(self, domain_id: int):
+    def __init__(self):
+        self.lease = lease_domain({})
+        self._environment = environment(ros_environment(self.lease.domain_id))
+        self._environment.__enter__()
         self.context = Context()
-        rclpy.init(context=self.context, domain_id=domain_id)
+        rclpy.init(context=self.context, domain_id=self.lease.domain_id)
         self.executor = SingleThreadedExecutor(context=self.context)
         self.nodes = []
         self._served = []  # nodes whose hot path spin_until serves
@@ -47,3 +54,5 @@ class Graph:
         for node in self.nodes:
             node.destroy_node()
         self.context.try_shutdown()
+        self._environment.__exit__(None, None, None)
+        self.lease.release()

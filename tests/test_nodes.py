@@ -2,7 +2,6 @@
 import contextlib
 import json
 import math
-import os
 
 import pytest
 from rclpy.parameter import Parameter
@@ -29,7 +28,7 @@ PROFILE = CgaPaper()
 
 @pytest.fixture
 def graph():
-    g = Graph(domain_id=190 + os.getpid() % 40)
+    g = Graph()
     yield g
     g.close()
 

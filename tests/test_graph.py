@@ -265,6 +265,7 @@ BAD_COMMANDS = {  # to the plant, on /joint_command
     "wrong_size": _joint_state_bytes(0, position=(), velocity=(), effort=(1.0, 2.0, 3.0)),
     "unknown_joints": _joint_state_bytes(0, names=("hip", "ankle"), effort=(1.0, 2.0)),
     "stamp_ahead": _joint_state_bytes(19999, position=(), velocity=(), effort=(50.0, 50.0)),
+    "stamp_backwards": _joint_state_bytes(0, position=(), velocity=(), effort=(50.0, 50.0)),
     "malformed": b"\x00\x01\x00\x00junk",
 }
 BAD_STATES = {  # to the controller and the metrics node, on /joint_states
@@ -328,9 +329,11 @@ def test_bad_messages_published_into_a_running_graph_are_refused_counted_and_nev
             commands.publish(data)
         for data in BAD_STATES.values():
             states.publish(data)
-        names = ("exo_plant: input", "exo_controller: input", "exo_metrics: input")
-        assert spin_until(lambda: all(warnings.get(name) == "5 messages refused"
-                                      for name in names))
+        expected = {"exo_plant: input": f"{len(BAD_COMMANDS)} messages refused",
+                    "exo_controller: input": f"{len(BAD_STATES)} messages refused",
+                    "exo_metrics: input": f"{len(BAD_STATES)} messages refused"}
+        assert spin_until(lambda: all(warnings.get(name) == message
+                                      for name, message in expected.items()))
         _, stderr = process.communicate(timeout=60)
     finally:
         process.kill()
@@ -339,8 +342,7 @@ def test_bad_messages_published_into_a_running_graph_are_refused_counted_and_nev
         context.try_shutdown()
     assert process.returncode == 0, stderr
     document = json.loads((tmp_path / "metrics.json").read_text())
-    assert document["timing"]["refused_messages"] == dict.fromkeys(
-        ("stamp_backwards",), 0) | dict.fromkeys(BAD_COMMANDS, 1)
+    assert document["timing"]["refused_messages"] == dict.fromkeys(BAD_COMMANDS, 1)
     for node_name in ("exo_controller", "exo_metrics"):
         assert document["refused_messages"][node_name] == dict.fromkeys(
             ("stamp_ahead",), 0) | dict.fromkeys(BAD_STATES, 1)

@@ -257,7 +257,9 @@ class PlantNode(Node):
         if self.mode == "lockstep":
             if index == self.sim.k:
                 self._advance(tau1, tau2)
-            return  # an older one: a repeated answer to a sample published again
+            elif index < self.sim.k - 1:  # older than a repeated answer to a resent sample
+                self.guard.refuse("stamp_backwards")
+            return
         now = time.perf_counter()
         self.timing.command(index, now, current=self.sim.k)
         if index > self._latest_command[0]:

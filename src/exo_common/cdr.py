@@ -15,6 +15,7 @@ terminating NUL) + bytes + NUL; a sequence is uint32 count + elements, doubles
 """
 from __future__ import annotations
 
+import functools
 import struct
 
 _ENCAPSULATION = b"\x00\x01\x00\x00"  # CDR, little endian
@@ -24,6 +25,12 @@ _STAMP = struct.Struct("<iI")
 
 class CdrError(ValueError):
     """Bytes that are not a little-endian CDR JointState."""
+
+
+@functools.lru_cache(maxsize=16)
+def _doubles_struct(count: int) -> struct.Struct:
+    """Compiled once per array length (2 on the 1 kHz path)."""
+    return struct.Struct(f"<{count}d")
 
 
 def _pad(length: int, alignment: int) -> int:
@@ -42,7 +49,7 @@ def _doubles(buf: bytearray, values) -> None:
     buf += _U32.pack(len(values))
     if values:
         buf += b"\x00" * _pad(len(buf) - 4, 8)
-        buf += struct.pack(f"<{len(values)}d", *values)
+        buf += _doubles_struct(len(values)).pack(*values)
 
 
 class JointStateEncoder:
@@ -103,7 +110,7 @@ def decode_joint_state(data: bytes):
                 offset += _pad(offset - 4, 8)
                 if offset + 8 * count > len(data):
                     raise CdrError("array past the end")
-                arrays.append(struct.unpack_from(f"<{count}d", data, offset))
+                arrays.append(_doubles_struct(count).unpack_from(data, offset))
                 offset += 8 * count
             else:
                 arrays.append(())

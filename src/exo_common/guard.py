@@ -10,6 +10,8 @@ import math
 from .cdr import CdrError, decode_joint_state
 from .stamps import JOINTS, sample_index
 
+_JOINTS_IN_ORDER = list(JOINTS)
+_JOINTS_SORTED = sorted(JOINTS)
 REASONS = ("malformed", "unknown_joints", "wrong_size", "non_finite", "stamp_backwards",
            "stamp_ahead")
 
@@ -48,13 +50,15 @@ class MessageGuard:
             sec, nanosec, names, position, velocity, effort = decode_joint_state(data)
         except CdrError:
             return self._refuse("malformed")
-        if sorted(names) != sorted(JOINTS):
+        in_order = names == _JOINTS_IN_ORDER
+        if not in_order and sorted(names) != _JOINTS_SORTED:
             return self._refuse("unknown_joints")
         # each array is empty or has one value per name (sensor_msgs/JointState's rule)
-        if any(len(a) not in (0, len(names)) for a in (position, velocity, effort)) or \
-                (self.need_position and not position) or (self.need_effort and not effort):
+        if len(position) not in (0, 2) or len(velocity) not in (0, 2) or \
+                len(effort) not in (0, 2) or (self.need_position and not position) or \
+                (self.need_effort and not effort):
             return self._refuse("wrong_size")
-        if names != list(JOINTS):
+        if not in_order:
             order = [names.index(joint) for joint in JOINTS]
             position, velocity, effort = (tuple(a[i] for i in order) if a else a
                                           for a in (position, velocity, effort))

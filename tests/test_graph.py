@@ -302,7 +302,8 @@ def test_bad_messages_published_into_a_running_graph_are_refused_counted_and_nev
     # even at several times real time
     process = subprocess.Popen(
         [sys.executable, "-m", "exo_bringup", "run", "--scenario", "paper_hip_disturbance",
-         "--duration", "20", "--out", str(tmp_path)], env=dict(os.environ,
+         "--duration", "20", "--out", str(tmp_path), "--bag", str(tmp_path / "bag")],
+        env=dict(os.environ,
                                                                ROS_DOMAIN_ID=str(domain)),
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
@@ -333,7 +334,8 @@ def test_bad_messages_published_into_a_running_graph_are_refused_counted_and_nev
                     "exo_controller: input": f"{len(BAD_STATES)} messages refused",
                     "exo_metrics: input": f"{len(BAD_STATES)} messages refused"}
         assert spin_until(lambda: all(warnings.get(name) == message
-                                      for name, message in expected.items()))
+                                      for name, message in expected.items())), (
+            warnings, process.poll() is not None and process.communicate())
         _, stderr = process.communicate(timeout=60)
     finally:
         process.kill()
@@ -349,6 +351,15 @@ def test_bad_messages_published_into_a_running_graph_are_refused_counted_and_nev
     # never applied: the run is the offline engine's to 1e-9
     offline = run_offline(load_scenario("paper_hip_disturbance"), "pd_adrc", duration=20.0)
     _close(document["joints"], offline.joints)
+    # the bag recorded them too; exo bag-metrics refuses them as the metrics node did
+    assert document["bag_unstamped_messages"] == {"/joint_states": 1, "/joint_command": 1}
+    recorded = bag_metrics(tmp_path / "bag")
+    assert recorded["joints"] == document["joints"]
+    live = dict(document["refused_messages"]["exo_metrics"])
+    # a bag is read in stamp order: the late message for sample 0 sits beside sample 0 there,
+    # a repeat rather than a step back
+    assert live.pop("stamp_backwards") == 1
+    assert recorded["refused_messages"] == dict(live, stamp_backwards=0)
 
 
 @pytest.mark.skipif(not fifo_permitted(DEFAULT_RT_PRIORITY),

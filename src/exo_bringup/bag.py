@@ -12,9 +12,10 @@ import yaml
 from rosbags.rosbag2 import Reader, ReaderError
 from rosbags.typesys import Stores, get_typestore
 
-from exo_common.cdr import CdrError, decode_joint_state
+from exo_common.cdr import CdrError
+from exo_common.guard import MessageGuard
 from exo_common.stamps import dt_to_ns, sample_index
-from exo_metrics.stream import MetricsStream
+from exo_metrics.stream import MetricsStream, take_state_message
 
 
 class BagError(ValueError):
@@ -62,16 +63,18 @@ def _bag_metrics(path: Path) -> dict:
                 raise BagError(f"{path}: no {needed} recorded")
         dt_ns = _dt_ns(path, reader, typestore)
         stream = MetricsStream(dt_ns * 1e-9)
+        guard = MessageGuard(dt_ns, need_position=True, need_effort=True)
         wanted = [c for c in reader.connections if c.topic in ("/joint_states", "/exo/reference")]
         for connection, _, data in reader.messages(wanted):
-            if connection.topic == "/joint_states":
-                sec, nanosec, _names, position, _velocity, effort = decode_joint_state(data)
-                index = sample_index(sec, nanosec, dt_ns)
-                stream.add_state(index, position[0], position[1], effort[0], effort[1])
+            if connection.topic == "/joint_states":  # checked as the metrics node checks them
+                take_state_message(stream, guard, data)
             else:
                 msg = typestore.deserialize_cdr(data, connection.msgtype)
                 start = sample_index(msg.header.stamp.sec, msg.header.stamp.nanosec, dt_ns)
                 stream.add_reference(start, [
                     (p.positions[0], p.velocities[0], p.accelerations[0],
                      p.positions[1], p.velocities[1], p.accelerations[1]) for p in msg.points])
-    return stream.summary()
+    summary = stream.summary()
+    if guard.refused_total:  # e.g. what a faulty node published into the recorded graph
+        summary["refused_messages"] = dict(guard.refused)
+    return summary

@@ -404,6 +404,8 @@ class _GraphRun:
             "ros_domain_id": self.lease.domain_id,
             "bag": str(request.bag) if request.bag is not None else None,
             "bag_messages": dict(recorder.counts) if recorder is not None else None,
+            "bag_unstamped_messages": ({t: n for t, n in recorder.unstamped.items() if n}
+                                       if recorder is not None else None),
             "bag_complete": recorder.complete(self.samples) if recorder is not None else None,
             "reference_limit_violations": [v.describe() for v in violations],
         }

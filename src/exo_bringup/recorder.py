@@ -37,10 +37,11 @@ OPTIONAL_TOPICS = ("/exo/metrics", "/exo/eso")  # the run may start before they 
 _STAMP = struct.Struct("<iI")  # after the 4-byte CDR encapsulation header (little endian)
 
 
-def stamp_ns(data: bytes) -> int:
-    """The leading builtin_interfaces/Time of a CDR message, in nanoseconds."""
-    if data[1] != 1:
-        raise ValueError("expected little-endian CDR")
+def stamp_ns(data: bytes) -> int | None:
+    """The leading builtin_interfaces/Time of a CDR message, in nanoseconds; None when
+    the bytes are too short or not little-endian CDR."""
+    if len(data) < 4 + _STAMP.size or data[1] != 1:
+        return None
     sec, nanosec = _STAMP.unpack_from(data, 4)
     return sec * 1_000_000_000 + nanosec
 
@@ -68,6 +69,8 @@ class BagRecorder:
             subscription = node.create_subscription(msg_type, topic, _unused, deep, raw=True)
             self._channels.append((subscription, connection, topic))
             self.counts[topic] = 0
+        self.unstamped = dict.fromkeys(self.counts, 0)  # messages without a readable stamp
+        self._last_stamp = dict.fromkeys(self.counts, 0)
 
     def matched(self) -> dict[str, int]:
         """Publishers matched per topic."""
@@ -85,7 +88,14 @@ class BagRecorder:
                     if taken is None:
                         break
                     data = taken[0]
-                    write(connection, stamp_ns(data), data)
+                    stamp = stamp_ns(data)
+                    if stamp is None:
+                        # the bag records what was published, also a malformed message
+                        # (a faulty node's): at the topic's last stamp, and counted
+                        stamp = self._last_stamp[topic]
+                        self.unstamped[topic] += 1
+                    self._last_stamp[topic] = stamp
+                    write(connection, stamp, data)
                     written += 1
                     self.counts[topic] += 1
         return written

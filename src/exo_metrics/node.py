@@ -37,7 +37,7 @@ from exo_trajectory.messages import ReferenceReader
 
 from .accumulator import INDICES, JOINTS
 from .params import METRICS_PARAM_SPECS
-from .stream import MetricsStream
+from .stream import MetricsStream, take_state_message
 
 
 class MetricsNode(Node):
@@ -72,15 +72,8 @@ class MetricsNode(Node):
                 self.stream.add_reference(*chunk)
 
     def _on_state(self, data: bytes) -> None:
-        sample = self.guard.read(data)
-        if sample is None:
-            return  # refused and counted
-        index, position, _velocity, effort = sample
         with self.lock:
-            if index < self.stream.last_sample:
-                self.guard.refuse("stamp_backwards")
-            else:  # the same stamp again is a sample the plant published twice
-                self.stream.add_state(index, position[0], position[1], effort[0], effort[1])
+            take_state_message(self.stream, self.guard, data)
 
     def _on_diagnostics_timer(self) -> None:
         with self.lock:

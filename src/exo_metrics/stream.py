@@ -11,6 +11,7 @@ from __future__ import annotations
 import math
 from collections import deque
 
+from exo_common.guard import MessageGuard
 from exo_trajectory.buffer import ReferenceBuffer
 
 from .accumulator import MetricsAccumulator
@@ -74,3 +75,16 @@ class MetricsStream:
                 "lost_samples": self.lost_samples, "rejected_samples": self.rejected_samples,
                 "waiting_for_reference": self.waiting,
                 "dt": self.accumulator.dt, "joints": self.accumulator.result()}
+
+
+def take_state_message(stream: MetricsStream, guard: MessageGuard, data: bytes) -> None:
+    """One /joint_states message (CDR bytes), checked by ``guard`` and the stamp rule, into
+    ``stream``: what the metrics node does live and ``exo bag-metrics`` does from a bag."""
+    sample = guard.read(data)
+    if sample is None:
+        return  # refused and counted
+    index, position, _velocity, effort = sample
+    if index < stream.last_sample:
+        guard.refuse("stamp_backwards")
+    else:  # the same stamp again is a sample the plant published twice
+        stream.add_state(index, position[0], position[1], effort[0], effort[1])

@@ -127,6 +127,17 @@ def test_the_plant_model_cannot_be_changed_while_it_runs(graph):
     assert plant.get_parameter("model.m1").value == plant.sim.model.params.m1 == 8.0
 
 
+def test_descriptors_carry_the_range_and_an_open_bound_is_refused_with_a_reason(graph):
+    plant = graph.add(PlantNode(context=graph.context))
+    (bounds,) = plant.describe_parameter("command_timeout").floating_point_range
+    assert (bounds.from_value, bounds.to_value) == (0.0, 10.0)
+    (above, at_open_bound) = plant.set_parameters([Parameter("command_timeout", value=11.0),
+                                                   Parameter("command_timeout", value=0.0)])
+    assert not above.successful and not at_open_bound.successful
+    assert "command_timeout" in at_open_bound.reason and "> 0" in at_open_bound.reason
+    assert plant.command_timeout_realtime == 0.02
+
+
 def test_a_gain_out_of_range_is_refused_at_run_time(graph):
     controller = graph.add(ControllerNode(context=graph.context))
     (result,) = controller.set_parameters([Parameter("pd.kp", value=[600.0, -5.0])])

@@ -84,10 +84,10 @@ def descriptor(spec: ParamSpec) -> ParameterDescriptor:
     d = ParameterDescriptor(name=spec.name, type=_ROS_TYPES[spec.type],
                             description=spec.description, read_only=spec.read_only,
                             additional_constraints=spec.allowed())
-    # rclpy checks scalar ranges itself; open bounds and arrays are checked by the
-    # on-set callback (a descriptor range is always closed and scalar-only).
-    if spec.type == "double" and spec.low is not None and spec.high is not None \
-            and not spec.low_open:
+    # A descriptor range is closed and scalar-only: it shows tools (ros2 param describe)
+    # the bounds and rclpy checks them first; an open bound (e.g. dt > 0) and arrays are
+    # checked by the on-set callback, whose reason says which.
+    if spec.type == "double" and spec.low is not None and spec.high is not None:
         d.floating_point_range = [FloatingPointRange(from_value=float(spec.low),
                                                      to_value=float(spec.high))]
     if spec.type == "int" and spec.low is not None and spec.high is not None:

@@ -424,21 +424,29 @@ class _GraphRun:
 
     def _wait_connected(self) -> None:
         scenario, recorder, node = self.request.scenario, self.recorder, self.node
-        extra = 1 if recorder is not None else 0
-        needs_start_point = scenario.plant.initial_state == "reference"
-        expected = {"/joint_states": (1, 2 + extra), "/joint_command": (1, 1 + extra),
-                    "/exo/reference": (1, 2 + int(needs_start_point) + extra),
-                    "/clock": (1, 1 + extra), "/diagnostics": (1, 1)}
+        reference_readers = {"exo_controller", "exo_metrics"}
+        if scenario.plant.initial_state == "reference":
+            reference_readers.add("exo_plant")  # it starts on the reference's first point
+        # topic: (nodes that must publish it, nodes that must subscribe to it), by name so
+        # that this process's own endpoints never stand in for a node's
+        expected = {"/joint_states": ({"exo_plant"}, {"exo_controller", "exo_metrics"}),
+                    "/joint_command": ({"exo_controller"}, {"exo_plant"}),
+                    "/exo/reference": ({"exo_trajectory"}, reference_readers),
+                    "/clock": ({"exo_plant"}, {"exo_trajectory"}),
+                    "/diagnostics": ({"exo_plant", "exo_controller", "exo_metrics"}, set())}
         services = (self.start_client, self.resume_client, self.timing_client,
                     self.indices_client, self.status_client)
         deadline = self.launched + CONNECT_TIMEOUT
         while True:
             self.spin(0.05)
-            missing = [f"{topic} has {node.count_publishers(topic)}/{pubs} publishers and "
-                       f"{node.count_subscribers(topic)}/{subs} subscribers"
-                       for topic, (pubs, subs) in expected.items()
-                       if node.count_publishers(topic) < pubs
-                       or node.count_subscribers(topic) < subs]
+            missing = []
+            for topic, (writers, readers) in expected.items():
+                present = {i.node_name for i in node.get_publishers_info_by_topic(topic)}
+                missing += [f"{name} does not publish {topic} yet"
+                            for name in sorted(writers - present)]
+                present = {i.node_name for i in node.get_subscriptions_info_by_topic(topic)}
+                missing += [f"{name} does not subscribe to {topic} yet"
+                            for name in sorted(readers - present)]
             missing += [f"service {c.srv_name} is not there" for c in services
                         if not c.service_is_ready()]
             for name, client in (("exo_controller", self.controller_parameters),

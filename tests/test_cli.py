@@ -236,3 +236,10 @@ def test_a_diverging_closed_loop_exits_1_and_says_so(config):
     assert result.returncode == 1
     assert result.stderr.strip().splitlines() == [result.stderr.strip()]
     assert "diverged" in result.stderr and "non-finite at t =" in result.stderr
+
+
+def test_a_period_too_short_to_stamp_is_refused(config):
+    path = config / "scenarios" / "tiny_dt.yaml"
+    path.write_text("/**:\n  ros__parameters:\n    dt: 1.0e-10\n")
+    _assert_one_line_error(_exo("offline", "--scenario", "tiny_dt", config=config),
+                           str(path), ".dt", "1e-05")

@@ -121,6 +121,12 @@ class ParamSpec:
             raise ParameterError(self.name, f"expected {self.allowed()}, {got}")
 
 
+def period_spec(description: str) -> ParamSpec:
+    """Every node's ``dt``: 1 kHz by default; at least 10 us, so that a sample stamp in
+    whole nanoseconds stays exact and a run's arrays stay a sane size."""
+    return ParamSpec("dt", "double", 0.001, description, low=1e-5, high=0.1, read_only=True)
+
+
 def resolve(specs: tuple[ParamSpec, ...], values: dict[str, object],
             strict: bool = False) -> dict[str, object]:
     """Validate ``values`` against ``specs`` and fill in defaults.

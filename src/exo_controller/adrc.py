@@ -32,7 +32,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, fields, replace
 
-from exo_common.params import ParameterError, ParamSpec, resolve
+from exo_common.params import ParameterError, ParamSpec, period_spec, resolve
 from exo_plant.model import MODEL_PARAM_SPECS, ExoskeletonModel, PlantParams
 
 from .errors import DivergenceError, NonFiniteInputError, TimeWentBackwardsError
@@ -77,8 +77,7 @@ NOMINAL_MODEL_PARAM_SPECS = tuple(
     for s in MODEL_PARAM_SPECS)
 CONTROLLER_PARAM_SPECS = (
     ParamSpec("controller_type", "string", "pd_adrc", "control law", choices=CONTROLLER_TYPES),
-    ParamSpec("dt", "double", 0.001, "control period, s", low=0.0, low_open=True, high=0.1,
-              read_only=True),
+    period_spec("control period, s"),
 ) + GAIN_PARAM_SPECS + NOMINAL_MODEL_PARAM_SPECS
 
 

@@ -11,7 +11,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from exo_common.params import ParameterError, ParamSpec, resolve
+from exo_common.params import ParameterError, ParamSpec, period_spec, resolve
 from exo_common.stamps import JOINTS
 
 from .model import MODEL_PARAM_SPECS, ExoskeletonModel, params_from_resolved
@@ -62,8 +62,7 @@ class Disturbance:
 
 
 PLANT_PARAM_SPECS = MODEL_PARAM_SPECS + (
-    ParamSpec("dt", "double", 0.001, "control and sample period, s",
-              low=0.0, low_open=True, high=0.1, read_only=True),
+    period_spec("control and sample period, s"),
     ParamSpec("substeps", "int", 1, "RK4 sub-steps per period", low=1, high=1000,
               read_only=True),
     ParamSpec("initial_state", "string", "reference",

@@ -4,7 +4,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from exo_common.params import ParamSpec, resolve
+from exo_common.params import ParamSpec, period_spec, resolve
 
 from .limits import JointLimits
 from .profiles import PROFILES, make_profile
@@ -51,8 +51,7 @@ TRAJECTORY_PARAM_SPECS = (
 
 
 TRAJECTORY_NODE_PARAM_SPECS = TRAJECTORY_PARAM_SPECS + (
-    ParamSpec("dt", "double", 0.001, "sample period of the reference, s",
-              low=0.0, low_open=True, high=0.1, read_only=True),
+    period_spec("sample period of the reference, s"),
     ParamSpec("chunk_duration", "double", 0.5, "reference sent per message, s",
               low=0.0, low_open=True, high=60.0, read_only=True),
     ParamSpec("lookahead", "double", 1.5, "how far ahead of the plant the reference is "

@@ -21,8 +21,6 @@ def test_the_monitor_latches_on_the_first_violation():
     assert not monitor.check(0.1, 0.0, 0.2, 0.0, 0.0)           # knee above 0.1 rad
     assert monitor.fault_time == 0.1 and "knee" in monitor.fault
     assert not monitor.check(0.2, 0.0, 0.0, 0.0, 0.0)           # back in range: still latched
-    monitor.reset()
-    assert monitor.check(0.3, 0.0, 0.0, 0.0, 0.0)
 
 
 def test_the_monitor_checks_speed_and_does_nothing_when_not_enforced():

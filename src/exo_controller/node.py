@@ -163,8 +163,6 @@ class ControllerNode(Node):
             self._report_switch(index, (u1 - switched_from[0], u2 - switched_from[1]))
 
     def _publish_diagnostics(self) -> None:
-        from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
-
         safety = DiagnosticStatus(
             level=DiagnosticStatus.ERROR if self.safety.fault else DiagnosticStatus.OK,
             name="exo_controller: safety", hardware_id="exo_controller",

@@ -2,8 +2,9 @@
 
 When limits are enforced and a measured joint angle leaves [position_min,
 position_max] or a speed exceeds velocity_max, the monitor latches: from that
-sample on the controller commands zero torque until it is reset. The first
-violation is kept for the report.
+sample on the controller commands zero torque for the rest of the run (a new run,
+a new monitor, starts clear: clearing a fault is a decision for the person at the
+leg, not for software). The first violation is kept for the report.
 """
 from __future__ import annotations
 
@@ -17,9 +18,6 @@ class SafetyMonitor:
         self.enforce = enforce
         self.fault: str | None = None
         self.fault_time: float | None = None
-
-    def reset(self) -> None:
-        self.fault = self.fault_time = None
 
     def check(self, t: float, q1: float, q2: float, dq1: float, dq2: float) -> bool:
         """True if torque may be applied at this sample (no fault latched)."""

@@ -7,6 +7,7 @@ import sys
 import time
 
 import pytest
+import yaml
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 
@@ -69,6 +70,16 @@ def test_the_bag_holds_8000_joint_states_1_ms_apart(recorded):
     assert stamps[0] == 0
 
 
+def test_the_bag_is_rosbag2_version_9_in_mcap(recorded):
+    _, bag = recorded
+    info = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    assert (info["version"], info["storage_identifier"]) == (9, "mcap")
+    topics = {t["topic_metadata"]["name"]: t["message_count"]
+              for t in info["topics_with_message_count"]}
+    assert topics["/joint_states"] == 8000
+    assert {"/exo/reference", "/joint_command", "/exo/metrics", "/clock"} <= set(topics)
+
+
 def test_bag_metrics_equal_the_live_metrics(recorded):
     document, bag = recorded
     summary = bag_metrics(bag)
@@ -118,6 +129,18 @@ def test_realtime_run_reports_its_timing(tmp_path):
     assert timing["ticks"] == 2000  # one per sample: a tick applies that sample's command
     assert timing["latency_ms"]["p50"] <= timing["latency_ms"]["p99"] <= \
         timing["latency_ms"]["max"]
+    # the schedule, not speed: late wake-ups catch up, so sample time keeps to wall time
+    assert timing["achieved_rate_hz"] == pytest.approx(1000.0, rel=0.02)
+
+
+def test_a_realtime_switch_acts_soon_after_its_time(tmp_path):
+    request = RunRequest(load_scenario("paper_nominal"), "pd_adrc", mode="realtime",
+                         duration=2.0, switches=(Switch(1.0, "sm_adrc"),), out=tmp_path)
+    document = run_graph(request)
+    (entry,) = document["switches"]
+    assert entry["accepted"] and entry["to"] == "sm_adrc"
+    # /clock at 40 Hz tells the orchestrator the time, then one SetParameters round trip
+    assert 1.0 <= entry["time"] <= 1.2
 
 
 def test_exo_run_command_line_writes_metrics_json(tmp_path):

@@ -104,12 +104,24 @@ def test_an_invalid_controller_type_is_refused_with_a_reason(graph):
     assert controller.get_parameter("controller_type").value == "pd_adrc"
 
 
-def test_a_valid_controller_type_switches_at_the_next_sample(graph):
-    controller = graph.add(ControllerNode(context=graph.context))
-    (result,) = controller.set_parameters([Parameter("controller_type", value="sm_adrc")])
-    assert result.successful
-    assert controller.controller.controller_type == "pd_adrc"  # until the next sample
-    assert controller._pending_law == "sm_adrc"
+def test_a_valid_controller_type_switches_at_the_next_sample_and_keeps_the_observers(graph):
+    controller, test, states, reference, commands = _controller_rig(graph)
+    reference.publish(reference_message(PROFILE, 0, 10, 0.001, DT_NS))
+    core = AdrcController.from_config(ControllerConfig.from_params({}))  # the same, offline
+    assert graph.spin_until(lambda: states.get_subscription_count() > 0)
+    for k in range(3):
+        q = (0.4 + 0.01 * k, -0.1)
+        if k == 2:
+            (result,) = controller.set_parameters([Parameter("controller_type",
+                                                             value="sm_adrc")])
+            assert result.successful
+            assert controller.controller.controller_type == "pd_adrc"  # until the next sample
+            core.switch("sm_adrc")  # bumpless: the observers go on
+        states.publish(_state(k, q))
+        assert graph.spin_until(lambda k=k: len(commands) == k + 1), k
+        expected = core.compute(*q, PROFILE.sample(k * 0.001), 0.001, (0.0, 0.0))
+        assert decode_joint_state(commands[k])[5] == pytest.approx(expected, rel=1e-12)
+    assert controller.controller.controller_type == "sm_adrc"
 
 
 def test_structural_parameters_are_read_only(graph):

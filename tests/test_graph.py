@@ -105,6 +105,21 @@ def test_a_lockstep_switch_lands_on_its_sample_and_equals_offline(tmp_path):
     _close(document["joints"], offline.joints)
 
 
+def test_switches_on_one_sample_are_each_reported_and_the_last_one_wins(tmp_path):
+    switches = (Switch(1.0, "sm_adrc"), Switch(1.0, "pd_adrc"), Switch(1.5, "sm_adrc"))
+    request = RunRequest(load_scenario("paper_nominal"), "pd_adrc", duration=2.0,
+                         switches=switches, out=tmp_path)
+    document = run_graph(request)
+    offline = run_offline(load_scenario("paper_nominal"), "pd_adrc", duration=2.0,
+                          switches=switches)
+    assert [(e["to"], e["time"]) for e in document["switches"]] == \
+        [(e["to"], e["time"]) for e in offline.switches] == \
+        [("sm_adrc", 1.0), ("pd_adrc", 1.0), ("sm_adrc", 1.5)]
+    for ours, theirs in zip(document["switches"], offline.switches, strict=True):
+        assert ours["torque_step"] == pytest.approx(theirs["torque_step"], rel=1e-9)
+    _close(document["joints"], offline.joints)
+
+
 def test_an_invalid_switch_is_refused_and_the_running_law_continues(tmp_path):
     request = RunRequest(load_scenario("paper_nominal"), "pd_adrc", duration=2.0,
                          switches=(Switch(0.5, "pid"),), out=tmp_path)

@@ -501,7 +501,7 @@ class _GraphRun:
 
         lockstep = self.request.mode == "lockstep"
         pending = by_sample(self.request.switches, self.dt)
-        switches = []
+        groups = []  # the switches set at one sample: the controller reports them once
         last_ns = (self.samples - 1) * self.dt_ns
         finished = None
         indices_future = None
@@ -522,7 +522,7 @@ class _GraphRun:
                 # lockstep: the plant holds at this sample until resumed, so the new law
                 # acts from exactly the sample offline switches at
                 _, group = pending.pop(0)
-                switches += [self._switch(switch, clock) for switch in group]
+                groups.append([self._switch(switch, clock) for switch in group])
                 if lockstep:
                     next_hold = pending[0][0] * self.dt if pending else -1.0
                     self._set(self.plant_parameters, "lockstep.hold_at", next_hold,
@@ -543,10 +543,13 @@ class _GraphRun:
                         and summary["waiting_for_reference"] == 0):
                     break
         applied = list(self.switch_reports)
-        for entry in switches:
-            if entry["accepted"] and applied:
-                entry.update(applied.pop(0))
-        return finished or time.perf_counter(), summary, switches
+        for group in groups:
+            accepted = [entry for entry in group if entry["accepted"]]
+            if accepted and applied:
+                report = applied.pop(0)  # the last one set wins; each gets its time and step,
+                for entry in accepted:   # as offline logs them
+                    entry.update(time=report["time"], torque_step=report["torque_step"])
+        return finished or time.perf_counter(), summary, [e for g in groups for e in g]
 
 
 def run_graph(request: RunRequest, progress=None) -> dict:

@@ -1,6 +1,7 @@
 """ROS domain leases: one run per domain on a host."""
 import pytest
 
+from exo_bringup import domain
 from exo_bringup.domain import DomainError, lease_domain
 
 
@@ -29,3 +30,11 @@ def test_a_domain_from_the_environment_is_locked_too():
 def test_an_invalid_domain_is_refused(value):
     with pytest.raises(DomainError, match="ROS_DOMAIN_ID"):
         lease_domain({"ROS_DOMAIN_ID": value})
+
+
+def test_a_lock_directory_that_cannot_be_used_is_a_one_line_error(tmp_path, monkeypatch):
+    blocker = tmp_path / "not_a_directory"
+    blocker.write_text("")
+    monkeypatch.setattr(domain, "LOCK_DIR", blocker / "locks")
+    with pytest.raises(DomainError, match=r"cannot lock ROS domain \d+ .*Not a directory.*ROS_DOMAIN_ID"):
+        lease_domain({})

@@ -34,8 +34,13 @@ class DomainLease:
 
 def _try_lock(domain: int):
     """The lock file's handle if this process now holds ``domain``, else None."""
-    LOCK_DIR.mkdir(exist_ok=True)
-    handle = open(LOCK_DIR / f"{domain}.lock", "w")
+    path = LOCK_DIR / f"{domain}.lock"
+    try:
+        LOCK_DIR.mkdir(exist_ok=True)
+        handle = open(path, "a")  # "a": never truncates a file another user locks
+    except OSError as err:  # e.g. the directory or the file belongs to another user
+        raise DomainError(f"cannot lock ROS domain {domain} ({path}: {err.strerror}); set "
+                          "ROS_DOMAIN_ID to a domain of your own") from None
     try:
         fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
     except BlockingIOError:

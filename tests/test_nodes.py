@@ -147,7 +147,7 @@ def test_descriptors_carry_the_range_and_an_open_bound_is_refused_with_a_reason(
                                                    Parameter("command_timeout", value=0.0)])
     assert not above.successful and not at_open_bound.successful
     assert "command_timeout" in at_open_bound.reason and "> 0" in at_open_bound.reason
-    assert plant.command_timeout_realtime == 0.02
+    assert plant.watchdog.timeout == 0.02
 
 
 def test_a_gain_out_of_range_is_refused_at_run_time(graph):

@@ -76,6 +76,7 @@ from exo_trajectory.messages import ReferenceReader
 from .params import PLANT_NODE_PARAM_SPECS
 from .simulator import JOINTS, PlantConfig, PlantSimulator
 from .timing import TickSchedule, TimingStats
+from .watchdog import CommandWatchdog
 
 # realtime: a plant this far behind its schedule (a stopped or starved process) ends the
 # run instead of publishing the whole gap in one burst
@@ -96,7 +97,7 @@ class PlantNode(Node):
         self.clock_every = max(1, int(round(values["clock_period"] / self.config.dt)))
         self.resend_period = values["lockstep.resend_period"]
         self.command_timeout = values["lockstep.command_timeout"]
-        self.command_timeout_realtime = values["command_timeout"]
+        self.watchdog = CommandWatchdog(values["command_timeout"], self.config.dt)
         self.guard = MessageGuard(self.dt_ns, need_position=False, need_effort=True)
         self._last_command_time = 0.0
         self.sim = PlantSimulator.from_config(self.config)
@@ -141,7 +142,7 @@ class PlantNode(Node):
         if name == "lockstep.command_timeout":
             self.command_timeout = value
         elif name == "command_timeout":
-            self.command_timeout_realtime = value
+            self.watchdog.timeout = value
         elif name == "lockstep.resend_period":
             self.resend_period = value
         elif name == "lockstep.hold_at":
@@ -310,12 +311,8 @@ class PlantNode(Node):
         index, tau1, tau2 = self._latest_command
         deadline = self._schedule.deadline(expected + 1)
         self.timing.tick(now, deadline, fresh=index == expected)
-        # the watchdog, judged at the sample's due time (a caught-up sample gets what it
-        # would have had on time): safe torque off when the newest command came more than
-        # command_timeout before, or answers a sample older than that (a controller that lags)
-        silent = deadline - self._last_command_time > self.command_timeout_realtime
-        lagging = (expected - index) * self.config.dt > self.command_timeout_realtime
-        torque_off = silent or lagging
+        why = self.watchdog.verdict(deadline, self._last_command_time, expected, index)
+        torque_off = why is not None
         if torque_off:
             tau1 = tau2 = 0.0
             self.timing.watchdog_ticks += 1
@@ -323,10 +320,11 @@ class PlantNode(Node):
             self._torque_off = torque_off
             if torque_off:
                 why = (f"no /joint_command for {deadline - self._last_command_time:.3f} s"
-                       if silent else f"the newest /joint_command answers sample {index}")
+                       if why == "silent" else
+                       f"the newest /joint_command answers sample {index}")
                 self.get_logger().warning(
                     f"safe torque off at sample {expected + 1} (t = {self.sim.time:.3f} s): "
-                    f"{why}; command_timeout = {self.command_timeout_realtime:g} s")
+                    f"{why}; command_timeout = {self.watchdog.timeout:g} s")
             else:
                 self.get_logger().info(f"fresh /joint_command at t = {self.sim.time:.3f} s: "
                                        "torque restored")

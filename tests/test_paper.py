@@ -1,22 +1,40 @@
 """exo paper: cells come from the runs, figures are PNGs, verdicts follow the numbers."""
 import json
+import math
 import re
 import subprocess
 import sys
 
+import numpy as np
 import pytest
+from matplotlib.image import imread
 
 from exo_bringup import paper
-from exo_bringup.paper import RunSummary, verdicts
+from exo_bringup.paper import DisturbanceEffect, Finding, RunSummary, verdicts
+from exo_bringup.scenario import load_scenario
+from exo_trajectory.limits import JointLimits
+from exo_trajectory.profiles import CgaPaper
 
-PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
+
+def _exo(*args, timeout=600):
+    return subprocess.run([sys.executable, "-m", "exo_bringup", *args], capture_output=True,
+                          text=True, timeout=timeout)
+
+
+def _metrics(out, scenario, law):
+    return json.loads((out / "runs" / f"{scenario}_{law}" / "metrics.json").read_text())
+
+
+def _assert_a_valid_png(path):
+    image = imread(path)  # decodes it (matplotlib reads PNG through Pillow, its dependency)
+    assert image.ndim == 3 and image.shape[2] in (3, 4) and min(image.shape[:2]) > 100, path
+    assert np.ptp(image[..., :3]) > 0, f"{path}: a blank image"
 
 
 @pytest.fixture(scope="module")
 def report(tmp_path_factory):
     out = tmp_path_factory.mktemp("paper")
-    result = subprocess.run([sys.executable, "-m", "exo_bringup", "paper", "--out", str(out),
-                             "--duration", "2.5"], capture_output=True, text=True, timeout=600)
+    result = _exo("paper", "--out", str(out), "--duration", "2.5")
     assert result.returncode == 0, result.stderr
     return out, result.stdout
 
@@ -28,40 +46,81 @@ def test_one_progress_line_per_run_and_the_report_path_last(report):
     assert lines[-1] == f"report: {out / 'report.md'}"
 
 
-def test_every_table_cell_is_the_runs_metrics_json(report):
+def test_every_table_cell_is_the_runs_metrics_json_or_the_papers(report):
     out, _ = report
     text = (out / "report.md").read_text()
+    printed = paper.load_paper_tables()["tables"]
     checked = 0
-    for scenario in paper.PAPER_SCENARIOS:
+    for scenario, key in paper.PAPER_SCENARIOS.items():
         for law in paper.LAWS:
-            document = json.loads((out / "runs" / f"{scenario}_{law}" / "metrics.json").read_text())
+            document = _metrics(out, scenario, law)
             for joint in paper.JOINTS:
                 row = next(line for line in text.splitlines()
                            if line.startswith(f"| {paper.LAW_NAMES[law]} | {joint} |")
                            and text.index(line) > text.index(f"(`{scenario}`)"))
                 cells = [c.strip() for c in row.strip("|").split("|")][2:]
                 for i, index in enumerate(paper.TABLE_INDICES):
-                    assert cells[3 * i] == paper._g(document["joints"][joint][index]), \
+                    ours, theirs = document["joints"][joint][index], printed[key][law][joint][index]
+                    assert cells[3 * i:3 * i + 3] == [paper._g(ours), paper._g(theirs),
+                                                      paper._g(ours / theirs)], \
                         (scenario, law, joint, index)
                     checked += 1
     assert checked == 3 * 2 * 2 * 4
+
+
+@pytest.mark.parametrize("section, scenarios", [
+    ("## The paper's claims", paper.PAPER), ("## Our extension", paper.STRIDE)])
+def test_the_numbers_of_the_verdicts_are_the_runs_metrics_json(report, section, scenarios):
+    out, _ = report
+    text = (out / "report.md").read_text()
+    part = text[text.index(section):]
+    claims = paper.load_paper_tables()["claims"]
+
+    def row(claim):
+        return next(line for line in part.splitlines() if line.startswith(f"| {claims[claim]} |"))
+
+    for scenario in scenarios.scenarios:
+        document = {law: _metrics(out, scenario, law)["joints"] for law in paper.LAWS}
+        for joint in paper.JOINTS:
+            for claim, index in ((0, "rmse"), (1, "tv_u")):
+                pd, sm = (document[law][joint][index] for law in paper.LAWS)
+                assert f"{scenario} {joint}: PD {pd:.4g}, SM {sm:.4g}" in row(claim), \
+                    (scenario, joint, index)
+        for law in paper.LAWS:
+            hip, knee = (document[law][joint]["iau"] for joint in paper.JOINTS)
+            assert f"{scenario} {paper.LAW_NAMES[law]}: hip {hip:.4g}, knee {knee:.4g}" in row(4)
+
+
+def test_the_largest_errors_are_those_of_the_runs(report):
+    out, _ = report
+    text = (out / "report.md").read_text()
+    for scenario in (paper.PAPER.nominal, paper.STRIDE.nominal):
+        for law in paper.LAWS:
+            document = _metrics(out, scenario, law)["joints"]
+            for joint in paper.JOINTS:
+                row = next(line for line in text.splitlines() if line.startswith(
+                    f"| {scenario} | {paper.LAW_NAMES[law]} | {joint} | "))
+                whole_run = row.strip("|").split("|")[7].strip()
+                assert whole_run == f"{document[joint]['max_abs_error']:.4g}", (scenario, law)
 
 
 def test_every_figure_is_a_png_and_linked_from_the_report(report):
     out, _ = report
     text = (out / "report.md").read_text()
     figures = sorted((out / "figures").glob("*.png"))
-    assert len(figures) >= 8 + 4 + 8 + 4  # Figs. 4-11, torques, estimates, stride
+    assert len(figures) >= 8 + 4 + 4 + 8 + 4  # Figs. 4-11, effects, torques, estimates, stride
     for figure in figures:
-        assert figure.read_bytes()[:8] == PNG_MAGIC
+        _assert_a_valid_png(figure)
         assert f"figures/{figure.name}" in text
     for number in range(4, 12):
         assert f"fig{number:02d}_" in text
+    for scenario in (*paper.PAPER.disturbed, *paper.STRIDE.disturbed):
+        assert f"figures/effect_{scenario}.png" in text
 
 
 def test_every_run_left_a_bag_and_metrics_json(report):
     out, _ = report
-    for scenario in (*paper.PAPER_SCENARIOS, *paper.STRIDE_SCENARIOS):
+    for scenario in (*paper.PAPER.scenarios, *paper.STRIDE.scenarios):
         for law in paper.LAWS:
             assert (out / "bags" / f"{scenario}_{law}" / "metadata.yaml").is_file()
             assert (out / "runs" / f"{scenario}_{law}" / "metrics.json").is_file()
@@ -70,58 +129,100 @@ def test_every_run_left_a_bag_and_metrics_json(report):
 def test_the_report_regenerates_from_the_bags_alone(report):
     out, _ = report
     before = (out / "report.md").read_text().split("\n", 3)[3]  # past the timestamp line
-    result = subprocess.run([sys.executable, "-m", "exo_bringup", "paper", "--out", str(out),
-                             "--from-bags"], capture_output=True, text=True, timeout=300)
+    result = _exo("paper", "--out", str(out), "--from-bags", timeout=300)
     assert result.returncode == 0, result.stderr
     assert (out / "report.md").read_text().split("\n", 3)[3] == before
 
 
-def test_exo_plot_draws_the_figures_of_one_bag(report, tmp_path):
+def test_exo_plot_draws_the_figures_of_one_bag_beside_it(report):
     out, _ = report
-    result = subprocess.run([sys.executable, "-m", "exo_bringup", "plot",
-                             str(out / "bags" / "paper_hip_disturbance_sm_adrc"), "--out",
-                             str(tmp_path)], capture_output=True, text=True, timeout=120)
+    bag = out / "bags" / "paper_hip_disturbance_sm_adrc"
+    result = _exo("plot", str(bag), timeout=120)
     assert result.returncode == 0, result.stderr
-    names = sorted(p.name for p in tmp_path.glob("*.png"))
+    figures = bag.parent / f"{bag.name}_figures"
+    names = sorted(p.name for p in figures.glob("*.png"))
     assert names == sorted(["hip_tracking.png", "hip_error.png", "knee_tracking.png",
                             "knee_error.png", "torques.png", "disturbance_estimate.png"])
-    assert all(p.read_bytes()[:8] == PNG_MAGIC for p in tmp_path.glob("*.png"))
+    for figure in figures.glob("*.png"):
+        _assert_a_valid_png(figure)
+
+
+@pytest.mark.parametrize("args", [("--from-bags", "--duration", "3"),
+                                  ("--study", "--duration", "3")])
+def test_a_combination_that_would_mislead_is_refused_in_one_line(args):
+    result = _exo("paper", *args, timeout=60)
+    assert result.returncode == 2 and result.stdout == ""
+    assert result.stderr.startswith("exo: error: ") and result.stderr.count("\n") == 1
+
+
+def test_the_report_decides_the_range_of_motion_from_the_limits(report):
+    out, _ = report
+    limits = load_scenario("paper_nominal").trajectory.limits
+    statement = paper.range_statement("The literal fit `cga_paper`", CgaPaper(), limits)
+    assert statement in (out / "report.md").read_text()
+    assert f"knee below {math.degrees(limits.position_min[1]):.0f} deg" in statement
+
+
+def test_the_range_of_motion_statement_follows_the_limits():
+    wide = JointLimits((-4.0, -4.0), (4.0, 4.0), (30.0, 30.0))
+    narrow = JointLimits((-4.0, -4.0), (0.1, 4.0), (30.0, 30.0))  # hip up to 6 deg
+    assert paper.range_statement("p", CgaPaper(), wide) == \
+        "p stays within the configured range of motion; it stays within the speed limits."
+    assert paper.range_statement("p", CgaPaper(), narrow).startswith(
+        "p leaves the configured range of motion: hip above 6 deg")
 
 
 # -- verdicts from numbers ----------------------------------------------------------
-def _joints(rmse, tv, iau_hip=10.0, iau_knee=5.0):
-    return {"hip": {"rmse": rmse, "tv_u": tv, "iau": iau_hip},
-            "knee": {"rmse": rmse, "tv_u": tv, "iau": iau_knee}}
+def _joints(rmse, tv_u, tv_e, iau_knee):
+    return {joint: {"rmse": rmse, "tv_u": tv_u, "tv_e": tv_e, "iau": iau}
+            for joint, iau in (("hip", 10.0), ("knee", iau_knee))}
 
 
-def _results(sm_rmse=0.01, sm_tv=1.0, sm_peak=(0.2, 0.2), sm_decay=0.05, iau_knee=5.0):
+def _results(sm_rmse=0.01, sm_tv_u=1.0, sm_tv_e=0.1, sm_peak=(0.2, 0.2), sm_decay=0.05,
+             iau_knee=5.0):
     results = {}
-    for scenario in paper.PAPER_SCENARIOS:
-        disturbed = scenario in paper.DISTURBED_JOINT
+    for scenario in paper.PAPER.scenarios:
+        disturbed = scenario in paper.NOMINAL_OF
         results[scenario] = {
-            "pd_adrc": RunSummary(_joints(0.02, 2.0, iau_knee=iau_knee), (0.1, 0.1),
-                                  (1e-3, 0.1) if disturbed else None),
-            "sm_adrc": RunSummary(_joints(sm_rmse, sm_tv, iau_knee=iau_knee), sm_peak,
-                                  (1e-3, sm_decay) if disturbed else None)}
+            "pd_adrc": RunSummary(_joints(0.02, 2.0, 0.2, iau_knee), 8.0, (0.1, 0.1),
+                                  DisturbanceEffect("hip", 1e-3, 0.1) if disturbed else None),
+            "sm_adrc": RunSummary(_joints(sm_rmse, sm_tv_u, sm_tv_e, iau_knee), 8.0, sm_peak,
+                                  DisturbanceEffect("hip", 1e-3, sm_decay) if disturbed else None)}
     return results
 
 
 CLAIMS = list(paper.CLAIM_CHECKS)
 
 
-@pytest.mark.parametrize("claim, changed", [
-    (0, {"sm_rmse": 0.03}), (1, {"sm_tv": 3.0}), (2, {"sm_decay": 0.2}),
-    (3, {"sm_peak": (0.05, 0.2)}), (4, {"iau_knee": 20.0})])
-def test_a_verdict_follows_its_numbers(claim, changed):
+@pytest.mark.parametrize("claim, changed, finding", [
+    (0, {"sm_rmse": 0.03}, Finding.FAILS),
+    (1, {"sm_tv_u": 3.0}, Finding.ONE_READING), (1, {"sm_tv_e": 0.3}, Finding.ONE_READING),
+    (1, {"sm_tv_u": 3.0, "sm_tv_e": 0.3}, Finding.FAILS),
+    (2, {"sm_decay": 0.2}, Finding.FAILS), (3, {"sm_peak": (0.05, 0.2)}, Finding.FAILS),
+    (4, {"iau_knee": 20.0}, Finding.FAILS)])
+def test_a_verdict_follows_its_numbers(claim, changed, finding):
     (holding,) = verdicts(_results(), [CLAIMS[claim]])
-    (failing,) = verdicts(_results(**changed), [CLAIMS[claim]])
-    assert holding.holds is True and failing.holds is False
-    assert holding.evidence != failing.evidence
+    (changed_verdict,) = verdicts(_results(**changed), [CLAIMS[claim]])
+    assert holding.finding is Finding.HOLDS and changed_verdict.finding is finding
+    assert holding.evidence != changed_verdict.evidence
+
+
+@pytest.mark.parametrize("changed, holds_on, fails_on", [
+    ({"sm_tv_u": 3.0}, "the tracking error", "the torque"),
+    ({"sm_tv_e": 0.3}, "the torque", "the tracking error")])
+def test_the_chattering_verdict_says_on_which_signal_it_holds(changed, holds_on, fails_on):
+    (verdict,) = verdicts(_results(**changed), [CLAIMS[1]])
+    assert f"**holds on {holds_on}" in verdict.evidence
+    assert f"**does not hold on {fails_on}" in verdict.evidence
 
 
 def test_an_unknown_claim_is_not_assessed():
     (verdict,) = verdicts(_results(), ["SM-ADRC makes coffee"])
-    assert verdict.holds is None
+    assert verdict.finding is Finding.NOT_ASSESSED
+
+
+def test_every_claim_of_the_packaged_tables_has_a_check():
+    assert set(paper.load_paper_tables()["claims"]) <= set(paper.CLAIM_CHECKS)
 
 
 def test_the_printed_tables_inconsistency_is_computed():
@@ -130,3 +231,12 @@ def test_the_printed_tables_inconsistency_is_computed():
     assert (table, law, joint) == ("II_nominal", "pd_adrc", "hip")
     assert implied == pytest.approx(0.0894 ** 2 * 8) and ratio == pytest.approx(0.0006 / implied)
     assert len(rows) == 12
+
+
+def test_our_identity_deviation_is_computed_from_our_indices():
+    def results(ise):
+        joints = {joint: {"rmse": 0.1, "ise": ise} for joint in paper.JOINTS}
+        return {"s": {"pd_adrc": RunSummary(joints, 8.0, (0.0, 0.0), None)}}
+
+    assert paper.identity_deviation(results(0.08)) == pytest.approx(0.0, abs=1e-15)
+    assert paper.identity_deviation(results(0.04)) == pytest.approx(1.0)

@@ -2,7 +2,15 @@
 import pytest
 
 from exo_bringup import study
-from exo_bringup.paper import load_paper_tables
+from exo_bringup.paper import (
+    JOINTS,
+    LAW_NAMES,
+    LAWS,
+    PAPER_SCENARIOS,
+    TABLE_INDICES,
+    RunSummary,
+    load_paper_tables,
+)
 from exo_bringup.scenario import load_scenario
 from exo_plant.model import ExoskeletonModel, PlantParams
 from exo_trajectory.profiles import CgaPaper
@@ -46,15 +54,35 @@ def test_a_combination_is_scored_on_all_48_printed_cells():
 
 
 def test_the_score_counts_every_printed_cell():
-    from exo_bringup.paper import JOINTS, LAWS, PAPER_SCENARIOS, TABLE_INDICES, RunSummary
-
     tables = load_paper_tables()
 
-    def results(factor):
-        return {s: {law: RunSummary({j: {i: tables["tables"][key][law][j][i] * factor(i)
-                                         for i in TABLE_INDICES} for j in JOINTS}, (0, 0), None)
-                    for law in LAWS} for s, key in PAPER_SCENARIOS.items()}
+    def outcome(factor):
+        results = {s: {law: RunSummary({j: {i: tables["tables"][key][law][j][i] * factor(i)
+                                            for i in TABLE_INDICES} for j in JOINTS}, 8.0,
+                                        (0, 0), None)
+                       for law in LAWS} for s, key in PAPER_SCENARIOS.items()}
+        return study.Outcome(None, results, 0, [], study.cell_ratios(results, tables))
 
-    assert study._score(results(lambda index: 1.0), tables) == (48, 12, 0.0)
-    within, rmse, median = study._score(results(lambda i: 3.0 if i == "rmse" else 1.5), tables)
-    assert (within, rmse) == (36, 0) and median == pytest.approx(0.1761, abs=1e-4)
+    exact = outcome(lambda index: 1.0)
+    assert (exact.cells_within_2x, exact.rmse_within_2x, exact.median_log_ratio) == (48, 12, 0.0)
+    off = outcome(lambda i: 3.0 if i == "rmse" else 1.5)
+    assert (off.cells_within_2x, off.rmse_within_2x) == (36, 0)
+    assert off.median_log_ratio == pytest.approx(0.1761, abs=1e-4)
+
+
+def test_the_document_marks_the_printed_cells_the_default_matches(tmp_path):
+    default = study.default_choice()
+    other = study.Choice("inertia", "paper", study.STARTS[2], "zoh", study.DISTURBANCES[0])
+    outcomes = study.sweep([default, other], duration=2.5)
+    text = study.write_study(tmp_path / "reproduction.md", outcomes, 2.5).read_text()
+    section = text.split("## Which printed cells are matched")[1].split("\n## ")[0]
+    matched = set(next(o for o in outcomes if o.choice == default).matched())
+    for key in PAPER_SCENARIOS.values():
+        for law in LAWS:
+            for joint in JOINTS:
+                row = next(line for line in section.splitlines() if line.startswith(
+                    f"| {key.split('_')[0]} | {LAW_NAMES[law]} | {joint} |"))
+                cells = [c.strip() for c in row.strip("|").split("|")][3:]
+                for index, cell in zip(TABLE_INDICES, cells, strict=True):
+                    assert ("D" in cell.split("·")[-1]) == ((key, law, joint, index) in matched), \
+                        (key, law, joint, index, cell)

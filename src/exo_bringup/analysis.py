@@ -23,9 +23,11 @@ from exo_common.cdr import decode_joint_state
 from exo_common.stamps import dt_to_ns, sample_index
 from exo_controller.adrc import ControllerConfig
 from exo_plant.model import ExoskeletonModel
-from exo_plant.simulator import PlantConfig
+from exo_plant.simulator import Disturbance, PlantConfig
 
 from .bag import BagError, custom_data
+
+STARTUP_WINDOW = 0.5  # s from the start: the start-up transient the paper speaks of
 
 
 @dataclass
@@ -51,11 +53,15 @@ class RunSeries:
         """(N, 2) e = yd - y, rad."""
         return self.reference[:, [0, 3]] - self.q
 
+    def plant(self) -> PlantConfig:
+        """The plant's configuration in this run (from the recorded parameters)."""
+        plant_core = {s.name for s in PlantConfig.SPECS}
+        return PlantConfig.from_params({k: v for k, v in self.parameters["exo_plant"].items()
+                                        if k in plant_core})
+
     def true_lumped_disturbance(self) -> np.ndarray:
         """(N, 2) f_i = q''_i - v_i with the plant's model (see module docstring)."""
-        plant_core = {s.name for s in PlantConfig.SPECS}
-        plant = PlantConfig.from_params({k: v for k, v in self.parameters["exo_plant"].items()
-                                         if k in plant_core})
+        plant = self.plant()
         controller_core = {s.name for s in ControllerConfig.SPECS}
         controller = ControllerConfig.from_params(
             {k: v for k, v in self.parameters["exo_controller"].items() if k in controller_core})
@@ -126,10 +132,37 @@ def read_series(path: Path) -> RunSeries:
                           for k in samples]), eso=eso)
 
 
-def startup_peak(t: np.ndarray, error: np.ndarray, window: float = 0.5) -> tuple[float, float]:
+def describe_disturbance(disturbance: Disturbance) -> str:
+    """The disturbance in words, e.g. "0.5 N m step torque on the hip from 2 s"."""
+    if disturbance.type == "none":
+        return "no disturbance"
+    what = {"step_torque": f"{disturbance.magnitude:g} N m step torque on the",
+            "payload": f"{disturbance.magnitude:g} kg payload at the end of the"}[
+                disturbance.type]
+    return f"{what} {disturbance.joint} from {disturbance.start_time:g} s"
+
+
+def startup_peak(t: np.ndarray, error: np.ndarray,
+                 window: float = STARTUP_WINDOW) -> tuple[float, float]:
     """max |e| per joint over the first ``window`` seconds: the start-up transient."""
     peak = np.max(np.abs(error[t < window]), axis=0)
     return float(peak[0]), float(peak[1])
+
+
+def peak_error(t: np.ndarray, error: np.ndarray) -> tuple[tuple[float, float], ...]:
+    """((time s, max |e| rad) of the hip, the same of the knee) over the whole run."""
+    at = np.argmax(np.abs(error), axis=0)
+    return tuple((float(t[k]), float(abs(error[k, joint]))) for joint, k in enumerate(at))
+
+
+def error_total_variation(error: np.ndarray, dt: float) -> tuple[float, float]:
+    """TV(e) per joint, rad/s: sum_{k>=1} |e_k - e_(k-1)| / (N dt).
+
+    tv_u's definition (exo_metrics.accumulator) applied to the tracking error, so
+    chattering can be read on the error signal as well as on the torque.
+    """
+    tv = np.sum(np.abs(np.diff(error, axis=0)), axis=0) / (len(error) * dt)
+    return float(tv[0]), float(tv[1])
 
 
 def disturbance_response(t: np.ndarray, disturbed: np.ndarray, nominal: np.ndarray, joint: int,

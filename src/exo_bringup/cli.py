@@ -102,22 +102,27 @@ def _parser() -> argparse.ArgumentParser:
         description="Run the paper and stride scenarios with both laws through the graph "
                     "(lockstep, recorded), then write report.md with Tables II-IV beside the "
                     "paper's, the claims' verdicts and the figures, all from the bags.")
-    paper.add_argument("--out", type=Path, default=Path("results/paper"), metavar="DIR",
-                       help="output directory (default: results/paper)")
+    paper.add_argument("--out", type=Path, metavar="DIR",
+                       help="output directory (default: results/paper; with --study, "
+                            "where reproduction.md is written)")
     paper.add_argument("--duration", type=float, metavar="T",
-                       help="seconds per run (default: the scenarios', 8 s)")
+                       help="seconds per run (default: the scenarios', 8 s); not with "
+                            "--from-bags")
     paper.add_argument("--from-bags", action="store_true",
                        help="do not run: regenerate report.md and the figures from OUT/bags")
     paper.add_argument("--study", action="store_true",
                        help="instead, run the interpretation study with the offline engine "
-                            "and write docs/reproduction.md")
+                            "and write OUT/reproduction.md, or without --out the project's "
+                            "docs/reproduction.md (only at the scenarios' duration: a "
+                            "shorter study needs --out)")
 
     plot = commands.add_parser("plot", help="draw the figures of a recorded bag",
                                description="Tracking, error, torque and (when recorded) "
                                            "disturbance-estimate figures of one bag.")
     plot.add_argument("bag", type=Path, metavar="BAG", help="bag directory")
     plot.add_argument("--out", type=Path, metavar="DIR",
-                      help="output directory (default: BAG/../figures)")
+                      help="output directory (default: BAG_figures beside the bag, so the "
+                           "bags of one folder keep their figures apart)")
 
     commands.add_parser("scenarios", help="list the scenarios, one line each")
 
@@ -275,20 +280,30 @@ def _paper(args) -> int:
     from . import paper
     from .orchestrator import GraphError
 
+    if args.from_bags and args.study:
+        raise UsageError("--from-bags: not with --study (the study runs the offline engine, "
+                         "it reads no bags)")
+    if args.from_bags and args.duration is not None:
+        raise UsageError("--from-bags: not with --duration (the bags' runs fix the duration)")
     if args.duration is not None:
         load_scenario("paper_nominal", {"exo_trajectory": {"duration": args.duration}})
-        shortest = paper.DISTURBANCE_START + paper.RESPONSE_WINDOW
+        onset = paper.latest_disturbance_start()
+        shortest = onset + paper.RESPONSE_WINDOW
         if args.duration < shortest:
             raise UsageError(f"--duration: expected at least {shortest:g} s (the disturbances "
-                             f"act from {paper.DISTURBANCE_START:g} s and their effect is "
-                             f"measured over {paper.RESPONSE_WINDOW:g} s), got "
-                             f"{args.duration:g}")
+                             f"act from {onset:g} s and their effect is measured over "
+                             f"{paper.RESPONSE_WINDOW:g} s), got {args.duration:g}")
     if args.study:
         from . import study
 
-        path = study.write_study(Path("docs") / "reproduction.md", args.duration,
-                                 progress=lambda line: print(line, flush=True))
-        print(f"wrote {path}")
+        full = load_scenario("paper_nominal").trajectory.duration
+        if args.out is None and args.duration not in (None, full):
+            raise UsageError(f"--duration {args.duration:g} with --study: the project's "
+                             f"{study.DOCUMENT.name} is the {full:g} s study; give --out DIR")
+        path = study.DOCUMENT if args.out is None else args.out / study.DOCUMENT.name
+        outcomes = study.sweep(study.all_choices(), args.duration,
+                               progress=lambda line: print(line, flush=True))
+        print(f"wrote {study.write_study(path, outcomes, args.duration)}")
         return 0
 
     def progress(number, total, name, document):
@@ -298,9 +313,10 @@ def _paper(args) -> int:
               f"{document['joints']['hip']['rmse']:.4g} knee "
               f"{document['joints']['knee']['rmse']:.4g} rad", flush=True)
 
+    out = args.out or Path("results") / "paper"
     try:
-        bags = (paper.recorded_bags(args.out) if args.from_bags
-                else paper.run_all(args.out, args.duration, progress))
+        bags = (paper.recorded_bags(out) if args.from_bags
+                else paper.run_all(out, args.duration, progress))
     except FileNotFoundError as err:
         raise UsageError(str(err)) from None
     except (GraphError, paper.IncompleteBag) as err:
@@ -308,10 +324,11 @@ def _paper(args) -> int:
         return 1
     results, series = paper.summarise(bags)
     limits = load_scenario("paper_nominal").trajectory.limits
-    report = paper.write_report(args.out, results, series, paper.load_paper_tables(), limits)
-    for verdict in paper.verdicts(results, paper.load_paper_tables()["claims"]):
-        word = {True: "holds", False: "does not hold", None: "not assessed"}[verdict.holds]
-        print(f"claim: {verdict.claim}: {word}")
+    tables = paper.load_paper_tables()
+    report = paper.write_report(out, results, series, tables, limits)
+    for label, scenarios in (("claim", paper.PAPER), ("stride (our extension)", paper.STRIDE)):
+        for verdict in paper.verdicts(results, tables["claims"], scenarios):
+            print(f"{label}: {verdict.claim}: {verdict.finding.value}")
     print(f"report: {report}")
     return 0
 
@@ -325,7 +342,8 @@ def _plot(args) -> int:
         series = read_series(args.bag)
     except BagError as err:
         raise UsageError(str(err)) from None
-    out = args.out or args.bag.resolve().parent / "figures"
+    bag = args.bag.resolve()
+    out = args.out or bag.parent / f"{bag.name}_figures"
     for path in plots.run_figures(series, out):
         print(f"wrote {path}")
     return 0

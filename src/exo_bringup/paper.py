@@ -13,49 +13,93 @@ import math
 import shutil
 from dataclasses import dataclass
 from datetime import datetime, timezone
+from enum import Enum
 from pathlib import Path
 
 import numpy as np
 
 from exo_common.stamps import JOINTS
+from exo_trajectory.limits import check_limits
 from exo_trajectory.profiles import CgaPaper, CgaStride
 
 from . import plots
-from .analysis import disturbance_response, read_series, startup_peak
+from .analysis import (
+    STARTUP_WINDOW,
+    describe_disturbance,
+    disturbance_response,
+    error_total_variation,
+    peak_error,
+    read_series,
+    startup_peak,
+)
 from .bag import bag_metrics
 from .report import write_metrics_json
+from .scenario import load_scenario
 
 PAPER_TABLES = Path(__file__).with_name("data") / "paper_tables.json"
 LAWS = ("pd_adrc", "sm_adrc")
-PAPER_SCENARIOS = {"paper_nominal": "II_nominal", "paper_hip_disturbance": "III_hip_disturbance",
-                   "paper_knee_disturbance": "IV_knee_disturbance"}
-STRIDE_SCENARIOS = ("stride_nominal", "stride_hip_disturbance", "stride_knee_disturbance")
-DISTURBED_JOINT = {"paper_hip_disturbance": 0, "paper_knee_disturbance": 1}
-DISTURBANCE_START = 2.0   # s, every disturbed scenario's disturbance.start_time
-RESPONSE_WINDOW = 0.5     # s after it over which the disturbance's effect is measured
+PAPER_RUN = 8.0           # s, the length of the paper's runs (its CGA fit spans 0-8 s)
+RESPONSE_WINDOW = 0.5     # s after a disturbance's onset over which its effect is measured
 TABLE_INDICES = ("rmse", "iae", "ise", "iau")
 
 LAW_NAMES = {"pd_adrc": "PD-ADRC", "sm_adrc": "SM-ADRC"}
+
+
+@dataclass(frozen=True)
+class ScenarioSet:
+    """A nominal scenario and its disturbed variants: what the claims are checked on."""
+
+    nominal: str
+    disturbed: tuple[str, ...]
+
+    @property
+    def scenarios(self) -> tuple[str, ...]:
+        return (self.nominal, *self.disturbed)
+
+
+PAPER = ScenarioSet("paper_nominal", ("paper_hip_disturbance", "paper_knee_disturbance"))
+STRIDE = ScenarioSet("stride_nominal", ("stride_hip_disturbance", "stride_knee_disturbance"))
+PAPER_SCENARIOS = dict(zip(PAPER.scenarios, ("II_nominal", "III_hip_disturbance",
+                                             "IV_knee_disturbance"), strict=True))
+NOMINAL_OF = {s: group.nominal for group in (PAPER, STRIDE) for s in group.disturbed}
 
 
 class IncompleteBag(RuntimeError):
     """A run's bag lacks messages, so a report from it would be wrong; one line."""
 
 
+@dataclass(frozen=True)
+class DisturbanceEffect:
+    """The disturbance's effect on the error of the joint it acts on (disturbed minus
+    nominal run of the same law), over RESPONSE_WINDOW from its onset."""
+
+    joint: str
+    peak: float        # rad
+    half_decay: float  # s from the onset; inf if not within the window
+
+
 @dataclass
 class RunSummary:
     """What the report needs of one run."""
 
-    joints: dict                       # {joint: {index: value}}, from the bag
-    startup_peak: tuple[float, float]  # max |e| over the first 0.5 s, rad
-    disturbance: tuple[float, float] | None  # (peak rad, half-decay s) on the disturbed
-    #                                          joint; None for runs without a disturbance
+    joints: dict                       # {joint: {index: value}}: the indices of exo
+    #                                    bag-metrics, and tv_e from the recorded error
+    duration: float                    # N dt, s: the T of ISE = RMSE² T
+    startup_peak: tuple[float, float]  # max |e| over the first STARTUP_WINDOW, rad
+    disturbance: DisturbanceEffect | None  # None for runs without a disturbance
+
+
+class Finding(Enum):
+    HOLDS = "holds"
+    ONE_READING = "holds on one reading"  # of a claim with two readings, e.g. chattering
+    FAILS = "does not hold"
+    NOT_ASSESSED = "not assessed"
 
 
 @dataclass
 class Verdict:
     claim: str
-    holds: bool | None                 # None: not assessed
+    finding: Finding
     evidence: str
 
 
@@ -63,52 +107,89 @@ def load_paper_tables() -> dict:
     return json.loads(PAPER_TABLES.read_text())
 
 
+def run_summary(indices: dict, samples: int, dt: float, t: np.ndarray, error: np.ndarray,
+                disturbed: tuple | None = None) -> RunSummary:
+    """One run's summary from its ``indices`` (the metrics accumulator's, over ``samples``
+    samples of ``dt``) and its recorded error series ``error`` at times ``t``.
+
+    ``disturbed``: (the nominal run's error, the run's Disturbance) for a disturbed run."""
+    tv_e = error_total_variation(error, dt)
+    joints = {joint: {**indices[joint], "tv_e": tv_e[i]} for i, joint in enumerate(JOINTS)}
+    effect = None
+    if disturbed is not None:
+        nominal, disturbance = disturbed
+        peak, half_decay = disturbance_response(
+            t, error, nominal, JOINTS.index(disturbance.joint), disturbance.start_time,
+            RESPONSE_WINDOW)
+        effect = DisturbanceEffect(disturbance.joint, peak, half_decay)
+    return RunSummary(joints, samples * dt, startup_peak(t, error), effect)
+
+
 # -- the claims --------------------------------------------------------------
-def _cells(results, scenarios, index):
-    return [(s, j, results[s]["pd_adrc"].joints[j][index], results[s]["sm_adrc"].joints[j][index])
-            for s in scenarios for j in JOINTS]
+def _finding(holds: bool) -> Finding:
+    return Finding.HOLDS if holds else Finding.FAILS
 
 
-def _compare(results, index, smaller_is_sm: bool, what: str) -> tuple[bool, str]:
-    cells = _cells(results, PAPER_SCENARIOS, index)
-    holds = all((sm < pd) == smaller_is_sm and sm != pd for _, _, pd, sm in cells)
-    lines = [f"{s} {j}: PD {pd:.4g}, SM {sm:.4g}" for s, j, pd, sm in cells]
-    return holds, f"{what} — " + "; ".join(lines)
+def _sm_smaller(results, scenarios: ScenarioSet, index: str) -> tuple[bool, str]:
+    """Whether SM-ADRC's ``index`` is below PD-ADRC's for both joints in every scenario,
+    and the numbers."""
+    cells = [(s, j, results[s]["pd_adrc"].joints[j][index], results[s]["sm_adrc"].joints[j][index])
+             for s in scenarios.scenarios for j in JOINTS]
+    return (all(sm < pd for _, _, pd, sm in cells),
+            "; ".join(f"{s} {j}: PD {pd:.4g}, SM {sm:.4g}" for s, j, pd, sm in cells))
 
 
-def check_rmse(results):
-    return _compare(results, "rmse", True, "RMSE (rad)")
+def check_rmse(results, scenarios: ScenarioSet = PAPER):
+    holds, numbers = _sm_smaller(results, scenarios, "rmse")
+    return _finding(holds), f"RMSE (rad) — {numbers}"
 
 
-def check_chattering(results):
-    return _compare(results, "tv_u", True, "TV(u), total variation of torque per second (N m/s)")
+CHATTERING_READINGS = (
+    ("the tracking error (the paper's text: chattering at the error signals)",
+     "tv_e", "TV(e), total variation of the error per second (rad/s)"),
+    ("the torque", "tv_u", "TV(u), total variation of the torque per second (N m/s)"))
 
 
-def check_rejection(results):
+def check_chattering(results, scenarios: ScenarioSet = PAPER):
+    """Read on the error signal, as the paper's text does, and on the torque."""
+    held, parts = [], []
+    for where, index, what in CHATTERING_READINGS:
+        holds, numbers = _sm_smaller(results, scenarios, index)
+        held.append(holds)
+        parts.append(f"**{'holds' if holds else 'does not hold'} on {where}**: {what} — "
+                     f"{numbers}")
+    finding = (Finding.HOLDS if all(held) else Finding.ONE_READING if any(held)
+               else Finding.FAILS)
+    return finding, ". ".join(parts)
+
+
+def check_rejection(results, scenarios: ScenarioSet = PAPER):
     parts, holds = [], True
-    for scenario, joint in DISTURBED_JOINT.items():
-        pd_peak, pd_time = results[scenario]["pd_adrc"].disturbance
-        sm_peak, sm_time = results[scenario]["sm_adrc"].disturbance
-        holds = holds and sm_time < pd_time
-        parts.append(f"{scenario} {JOINTS[joint]}: PD {_g(pd_time)} s (peak {pd_peak:.3g} rad), "
-                     f"SM {_g(sm_time)} s (peak {sm_peak:.3g} rad)")
-    return holds, ("half-decay time of the disturbance's effect on the error (disturbed minus "
-                   "nominal run, first 0.5 s after the step) — " + "; ".join(parts))
+    for scenario in scenarios.disturbed:
+        pd = results[scenario]["pd_adrc"].disturbance
+        sm = results[scenario]["sm_adrc"].disturbance
+        holds = holds and sm.half_decay < pd.half_decay
+        parts.append(f"{scenario} {pd.joint}: PD {_g(pd.half_decay)} s (peak {pd.peak:.3g} rad), "
+                     f"SM {_g(sm.half_decay)} s (peak {sm.peak:.3g} rad)")
+    return _finding(holds), (
+        "half-decay time of the disturbance's effect on the error (disturbed minus nominal "
+        f"run, first {RESPONSE_WINDOW:g} s after the onset) — " + "; ".join(parts))
 
 
-def check_startup(results):
-    pd = results["paper_nominal"]["pd_adrc"].startup_peak
-    sm = results["paper_nominal"]["sm_adrc"].startup_peak
-    holds = all(s > p for s, p in zip(sm, pd, strict=False))
-    return holds, ("max |e| over the first 0.5 s of paper_nominal — " + "; ".join(
-        f"{j}: PD {p:.4g} rad, SM {s:.4g} rad" for j, p, s in zip(JOINTS, pd, sm, strict=False)))
+def check_startup(results, scenarios: ScenarioSet = PAPER):
+    pd = results[scenarios.nominal]["pd_adrc"].startup_peak
+    sm = results[scenarios.nominal]["sm_adrc"].startup_peak
+    holds = all(s > p for s, p in zip(sm, pd, strict=True))
+    return _finding(holds), (
+        f"max |e| over the first {STARTUP_WINDOW:g} s of {scenarios.nominal} — " + "; ".join(
+            f"{j}: PD {p:.4g} rad, SM {s:.4g} rad" for j, p, s in zip(JOINTS, pd, sm, strict=True)))
 
 
-def check_hip_torque(results):
+def check_hip_torque(results, scenarios: ScenarioSet = PAPER):
     rows = [(s, law, results[s][law].joints["hip"]["iau"], results[s][law].joints["knee"]["iau"])
-            for s in PAPER_SCENARIOS for law in LAWS]
+            for s in scenarios.scenarios for law in LAWS]
     holds = all(hip > knee for _, _, hip, knee in rows)
-    return holds, "IAU (N m s) — " + "; ".join(
+    return _finding(holds), "IAU (N m s) — " + "; ".join(
         f"{s} {LAW_NAMES[law]}: hip {hip:.4g}, knee {knee:.4g}" for s, law, hip, knee in rows)
 
 
@@ -121,29 +202,57 @@ CLAIM_CHECKS = {
 }
 
 
-def verdicts(results, claims) -> list[Verdict]:
+def verdicts(results, claims, scenarios: ScenarioSet = PAPER) -> list[Verdict]:
     out = []
     for claim in claims:
         check = CLAIM_CHECKS.get(claim)
         if check is None:
-            out.append(Verdict(claim, None, "no check is defined for this claim"))
+            out.append(Verdict(claim, Finding.NOT_ASSESSED, "no check is defined for this claim"))
         else:
-            holds, evidence = check(results)
-            out.append(Verdict(claim, holds, evidence))
+            out.append(Verdict(claim, *check(results, scenarios)))
     return out
 
 
-def printed_inconsistency(tables: dict, duration: float = 8.0) -> list[tuple]:
-    """(table, law, joint, printed RMSE, printed ISE, RMSE^2 * T, ratio) for every row."""
+def printed_inconsistency(tables: dict) -> list[tuple]:
+    """(table, law, joint, printed RMSE, printed ISE, RMSE² * 8 s, ratio) for every row."""
     rows = []
     for table, body in tables["tables"].items():
         for law in LAWS:
             for joint in JOINTS:
                 cell = body[law][joint]
-                implied = cell["rmse"] ** 2 * duration
+                implied = cell["rmse"] ** 2 * PAPER_RUN
                 rows.append((table, law, joint, cell["rmse"], cell["ise"], implied,
                              cell["ise"] / implied))
     return rows
+
+
+def identity_deviation(results) -> float:
+    """max |RMSE² T - ISE| / ISE over every run and joint of ours (T = N dt of the run)."""
+    return max(abs(values["rmse"] ** 2 * run.duration - values["ise"]) / values["ise"]
+               for runs in results.values() for run in runs.values()
+               for values in run.joints.values())
+
+
+def range_statement(name: str, profile, limits) -> str:
+    """Whether ``profile`` stays within ``limits`` over the paper's 8 s, with the numbers."""
+    found = check_limits(profile, limits, PAPER_RUN)
+    positions = [f"{v.joint} {'below' if v.limit == 'position_min' else 'above'} "
+                 f"{math.degrees(v.bound):.0f} deg for {v.duration:.2f} s (worst "
+                 f"{math.degrees(v.worst_value):.1f} deg at t = {v.worst_time:.2f} s)"
+                 for v in found if v.limit != "velocity_max"]
+    speeds = [f"{v.joint} above {v.bound:g} rad/s for {v.duration:.2f} s (worst "
+              f"{abs(v.worst_value):.2f} rad/s at t = {v.worst_time:.2f} s)"
+              for v in found if v.limit == "velocity_max"]
+    motion = (f"leaves the configured range of motion: {'; '.join(positions)}" if positions
+              else "stays within the configured range of motion")
+    speed = (f"exceeds the speed limit: {'; '.join(speeds)}" if speeds
+             else "stays within the speed limits")
+    return f"{name} {motion}; it {speed}."
+
+
+def latest_disturbance_start() -> float:
+    """s, the latest onset of a disturbance among the disturbed scenarios' configurations."""
+    return max(load_scenario(s).plant.disturbance.start_time for s in NOMINAL_OF)
 
 
 # -- running and collecting ---------------------------------------------------
@@ -154,9 +263,8 @@ def run_name(scenario: str, law: str) -> str:
 def run_all(out: Path, duration: float | None, progress=None) -> dict[tuple[str, str], Path]:
     """Every run of the study through the graph; returns the bag of each (scenario, law)."""
     from .orchestrator import RunRequest, run_graph
-    from .scenario import load_scenario
 
-    runs = [(s, law) for s in (*PAPER_SCENARIOS, *STRIDE_SCENARIOS) for law in LAWS]
+    runs = [(s, law) for s in (*PAPER.scenarios, *STRIDE.scenarios) for law in LAWS]
     bags = {}
     for number, (scenario, law) in enumerate(runs, 1):
         name = run_name(scenario, law)
@@ -179,7 +287,7 @@ def run_all(out: Path, duration: float | None, progress=None) -> dict[tuple[str,
 def recorded_bags(out: Path) -> dict[tuple[str, str], Path]:
     """The bags of a previous ``exo paper`` in ``out`` (to regenerate its report)."""
     bags = {}
-    for scenario in (*PAPER_SCENARIOS, *STRIDE_SCENARIOS):
+    for scenario in (*PAPER.scenarios, *STRIDE.scenarios):
         for law in LAWS:
             path = out / "bags" / run_name(scenario, law)
             if not (path / "metadata.yaml").is_file():
@@ -193,20 +301,23 @@ def summarise(bags: dict[tuple[str, str], Path]):
     series = {key: read_series(path) for key, path in bags.items()}
     results: dict = {}
     for (scenario, law), path in bags.items():
-        run = series[(scenario, law)]
-        response = None
-        if scenario in DISTURBED_JOINT:
-            response = disturbance_response(run.t, run.error, series[("paper_nominal", law)].error,
-                                            DISTURBED_JOINT[scenario], DISTURBANCE_START,
-                                            RESPONSE_WINDOW)
-        results.setdefault(scenario, {})[law] = RunSummary(
-            bag_metrics(path)["joints"], startup_peak(run.t, run.error), response)
+        run, indices = series[(scenario, law)], bag_metrics(path)
+        disturbed = None
+        if scenario in NOMINAL_OF:
+            disturbed = (series[(NOMINAL_OF[scenario], law)].error, run.plant().disturbance)
+        results.setdefault(scenario, {})[law] = run_summary(
+            indices["joints"], indices["samples"], indices["dt"], run.t, run.error, disturbed)
     return results, series
 
 
 # -- the report ---------------------------------------------------------------
 def _g(x: float) -> str:
     return "inf" if math.isinf(x) else f"{x:.4g}"
+
+
+def _cell(text: str) -> str:
+    """``text`` inside a markdown table cell (a bare | would split the cell)."""
+    return text.replace("|", r"\|")
 
 
 def _paper_table(scenario: str, results, tables) -> list[str]:
@@ -227,8 +338,16 @@ def _paper_table(scenario: str, results, tables) -> list[str]:
     return lines + [""]
 
 
+def _verdict_table(results, claims, scenarios: ScenarioSet) -> list[str]:
+    lines = ["| claim | verdict | the numbers that decide it |", "|---|---|---|"]
+    for verdict in verdicts(results, claims, scenarios):
+        lines.append(f"| {verdict.claim} | **{verdict.finding.value}** | "
+                     f"{_cell(verdict.evidence)} |")
+    return lines + [""]
+
+
 def _ours_table(scenarios, results) -> list[str]:
-    columns = ("rmse", "iae", "ise", "iau", "max_abs_error", "tv_u")
+    columns = ("rmse", "iae", "ise", "iau", "max_abs_error", "tv_u", "tv_e")
     lines = ["| scenario | controller | joint | " + " | ".join(columns) + " |",
              "|---|---|---|" + "---:|" * len(columns)]
     for scenario in scenarios:
@@ -240,69 +359,100 @@ def _ours_table(scenarios, results) -> list[str]:
     return lines + [""]
 
 
-def _range_line(name, profile, duration=8.0) -> str:
-    samples = profile.sample_many(np.arange(int(round(duration / 0.001))) * 0.001)
+def _largest_errors(series, results) -> list[str]:
+    """The nominal runs' largest errors: in claim 4's window, before the disturbed runs'
+    onset, and over the whole run, with when they occur."""
+    rows, later = [], []
+    for group in (PAPER, STRIDE):
+        onset = min(series[(s, LAWS[0])].plant().disturbance.start_time
+                    for s in group.disturbed)
+        for law in LAWS:
+            run = series[(group.nominal, law)]
+            early = peak_error(run.t[run.t < onset], run.error[run.t < onset])
+            whole = peak_error(run.t, run.error)
+            startup = results[group.nominal][law].startup_peak
+            for i, joint in enumerate(JOINTS):
+                rows.append(f"| {group.nominal} | {LAW_NAMES[law]} | {joint} | "
+                            f"{startup[i]:.4g} | {onset:g} | {early[i][1]:.4g} | "
+                            f"{early[i][0]:.3f} | {whole[i][1]:.4g} | {whole[i][0]:.3f} |")
+                if early[i][1] > startup[i]:
+                    later.append(f"{LAW_NAMES[law]} {joint} on {group.nominal}, "
+                                 f"{early[i][1]:.4g} rad at t = {early[i][0]:.3f} s "
+                                 f"({startup[i]:.4g} rad within the window)")
+    lines = ["## Start-up transient and the largest errors", "",
+             f"Claim 4 is judged on the largest error of the first {STARTUP_WINDOW:g} s. The "
+             "nominal runs' largest error over longer spans, and when it occurs: before the "
+             "disturbed runs' onset, and over the whole run.", "",
+             f"| scenario | controller | joint | max \\|e\\|, first {STARTUP_WINDOW:g} s (rad) "
+             "| onset (s) | max \\|e\\| before it (rad) | at t (s) | max \\|e\\|, whole run "
+             "(rad) | at t (s) |", "|---|---|---|---:|---:|---:|---:|---:|---:|", *rows, ""]
+    if later:
+        lines += [f"Larger than within the first {STARTUP_WINDOW:g} s, before the onset and "
+                  "so outside the window claim 4 is judged on: " + "; ".join(later) + ".", ""]
+    return lines
+
+
+def _range_line(name, profile) -> str:
+    samples = profile.sample_many(np.arange(int(round(PAPER_RUN / 0.001))) * 0.001)
     hip, knee = np.degrees(samples[:, 0]), np.degrees(samples[:, 3])
     return (f"| {name} | {hip.min():.1f} .. {hip.max():.1f} | {knee.min():.1f} .. "
             f"{knee.max():.1f} | {np.abs(samples[:, 1]).max():.2f} | "
             f"{np.abs(samples[:, 4]).max():.2f} |")
 
 
+PAPER_FIGURES = (  # (number, joint, tracking or error, scenario) of the paper's Figs. 4-11
+    (4, 0, "tracking", "paper_nominal"), (5, 1, "tracking", "paper_nominal"),
+    (6, 0, "error", "paper_nominal"), (7, 1, "error", "paper_nominal"),
+    (8, 0, "tracking", "paper_hip_disturbance"), (9, 0, "error", "paper_hip_disturbance"),
+    (10, 1, "tracking", "paper_knee_disturbance"), (11, 1, "error", "paper_knee_disturbance"))
+
+
 def figures(series, out: Path) -> dict[str, Path]:
-    """The paper's Figs. 4-11 and the torque and disturbance-estimate figures."""
+    """The paper's Figs. 4-11, the disturbances' effect, torques and disturbance estimates."""
     fig_dir = out / "figures"
-    pair = {s: [series[(s, law)] for law in LAWS] for s in PAPER_SCENARIOS}
-    made = {
-        "Fig. 4: hip, no disturbance": plots.tracking(
-            pair["paper_nominal"], 0, fig_dir / "fig04_hip_tracking_nominal.png",
-            "Hip position, no disturbance (cf. paper Fig. 4)"),
-        "Fig. 5: knee, no disturbance": plots.tracking(
-            pair["paper_nominal"], 1, fig_dir / "fig05_knee_tracking_nominal.png",
-            "Knee position, no disturbance (cf. paper Fig. 5)"),
-        "Fig. 6: hip error, no disturbance": plots.tracking_error(
-            pair["paper_nominal"], 0, fig_dir / "fig06_hip_error_nominal.png",
-            "Hip tracking error, no disturbance (cf. paper Fig. 6)"),
-        "Fig. 7: knee error, no disturbance": plots.tracking_error(
-            pair["paper_nominal"], 1, fig_dir / "fig07_knee_error_nominal.png",
-            "Knee tracking error, no disturbance (cf. paper Fig. 7)"),
-        "Fig. 8: hip, hip disturbance": plots.tracking(
-            pair["paper_hip_disturbance"], 0, fig_dir / "fig08_hip_tracking_hip_disturbance.png",
-            "Hip position, 0.5 N m on the hip from 2 s (cf. paper Fig. 8)"),
-        "Fig. 9: hip error, hip disturbance": plots.tracking_error(
-            pair["paper_hip_disturbance"], 0, fig_dir / "fig09_hip_error_hip_disturbance.png",
-            "Hip tracking error, 0.5 N m on the hip from 2 s (cf. paper Fig. 9)"),
-        "Fig. 10: knee, knee disturbance": plots.tracking(
-            pair["paper_knee_disturbance"], 1,
-            fig_dir / "fig10_knee_tracking_knee_disturbance.png",
-            "Knee position, 0.5 N m on the knee from 2 s (cf. paper Fig. 10)"),
-        "Fig. 11: knee error, knee disturbance": plots.tracking_error(
-            pair["paper_knee_disturbance"], 1, fig_dir / "fig11_knee_error_knee_disturbance.png",
-            "Knee tracking error, 0.5 N m on the knee from 2 s (cf. paper Fig. 11)"),
-    }
-    for scenario in (*PAPER_SCENARIOS, "stride_nominal"):
-        runs = [series[(scenario, law)] for law in LAWS]
+    scenarios = (*PAPER.scenarios, *STRIDE.scenarios)
+    pair = {s: [series[(s, law)] for law in LAWS] for s in scenarios}
+    described = {s: describe_disturbance(pair[s][0].plant().disturbance) for s in scenarios}
+    made = {}
+    for number, joint, kind, scenario in PAPER_FIGURES:
+        name, draw = JOINTS[joint], (plots.tracking if kind == "tracking"
+                                     else plots.tracking_error)
+        what = "position" if kind == "tracking" else "tracking error"
+        made[f"Fig. {number}: {name} {what}, {described[scenario]}"] = draw(
+            pair[scenario], joint,
+            fig_dir / f"fig{number:02d}_{name}_{kind}_{scenario.removeprefix('paper_')}.png",
+            f"{name.capitalize()} {what}, {described[scenario]} (cf. paper Fig. {number})")
+    for scenario in (*PAPER.disturbed, *STRIDE.disturbed):
+        disturbance = pair[scenario][0].plant().disturbance
+        made[f"disturbance effect, {scenario}"] = plots.disturbance_effect(
+            [(series[(scenario, law)], series[(NOMINAL_OF[scenario], law)]) for law in LAWS],
+            JOINTS.index(disturbance.joint), disturbance.start_time, RESPONSE_WINDOW,
+            fig_dir / f"effect_{scenario}.png",
+            f"Effect of the {described[scenario]} ({scenario})")
+    for scenario in (*PAPER.scenarios, STRIDE.nominal):
         made[f"torques, {scenario}"] = plots.torques(
-            runs, fig_dir / f"torques_{scenario}.png", f"Control torques, {scenario}")
-        for run in runs:
+            pair[scenario], fig_dir / f"torques_{scenario}.png",
+            f"Control torques, {scenario}: {described[scenario]}")
+        for run in pair[scenario]:
             made[f"disturbance estimate, {scenario}, {LAW_NAMES[run.controller]}"] = \
                 plots.disturbance_estimate(
                     run, fig_dir / f"disturbance_{scenario}_{run.controller}.png",
                     f"Lumped disturbance f and the ESO's estimate, {scenario}, "
                     f"{LAW_NAMES[run.controller]}")
-    runs = [series[("stride_nominal", law)] for law in LAWS]
     for joint, name in enumerate(JOINTS):
         made[f"stride, {name}"] = plots.tracking(
-            runs, joint, fig_dir / f"stride_{name}_tracking.png",
-            f"{name.capitalize()} position on the physiological stride (stride_nominal)")
+            pair[STRIDE.nominal], joint, fig_dir / f"stride_{name}_tracking.png",
+            f"{name.capitalize()} position on the physiological stride ({STRIDE.nominal})")
         made[f"stride error, {name}"] = plots.tracking_error(
-            runs, joint, fig_dir / f"stride_{name}_error.png",
+            pair[STRIDE.nominal], joint, fig_dir / f"stride_{name}_error.png",
             f"{name.capitalize()} tracking error on the physiological stride")
     return made
 
 
 def write_report(out: Path, results, series, tables, limits) -> Path:
-    """report.md with the tables, verdicts, inconsistency check, stride study, figures."""
+    """report.md: tables, verdicts, largest errors, inconsistency check, stride, figures."""
     made = figures(series, out)
+    claims = tables["claims"]
     lines = ["# Reproduction of the SM-ADRC exoskeleton paper", "",
              f"Generated by `exo paper` on {datetime.now(timezone.utc):%Y-%m-%d %H:%M} UTC. "
              "Every number below is computed from the bags in `bags/` (the code of "
@@ -310,43 +460,53 @@ def write_report(out: Path, results, series, tables, limits) -> Path:
              "Runs: lockstep through the ROS 2 graph, 1 kHz, defaults of "
              "`config/exo_defaults.yaml` (see docs/reproduction.md for how they were chosen).",
              "", "Units: RMSE in rad, IAE in rad s, ISE in rad² s, IAU in N m s (the paper "
-             "prints rad and N m). Ratio = ours / paper.", ""]
+             "prints rad and N m). Ratio = ours / paper. tv_u and tv_e: total variation per "
+             "second of the torque (N m/s) and of the tracking error (rad/s).", ""]
     lines += ["## Tables II-IV beside the paper's", ""]
-    for scenario in PAPER_SCENARIOS:
+    for scenario in PAPER.scenarios:
         lines += _paper_table(scenario, results, tables)
-    lines += ["## The paper's claims", "", "| claim | verdict | the numbers that decide it |",
-              "|---|---|---|"]
-    for verdict in verdicts(results, tables["claims"]):
-        word = {True: "holds", False: "does not hold", None: "not assessed"}[verdict.holds]
-        lines.append(f"| {verdict.claim} | **{word}** | {verdict.evidence} |")
-    lines += ["", "## The printed tables disagree with themselves", "",
-              "For an 8 s run ISE = RMSE² · 8 s. From the paper's own RMSE column:", "",
-              "| table | controller | joint | printed RMSE | printed ISE | RMSE² · 8 s | "
-              "printed ISE / implied |", "|---|---|---|---:|---:|---:|---:|"]
+    lines += ["## The paper's claims", ""]
+    lines += _verdict_table(results, claims, PAPER)
+    lines += _largest_errors(series, results)
     rows = printed_inconsistency(tables)
+    off = sum(1 for row in rows if not 0.9 <= row[6] <= 1.1)
+    lines += ["## The printed tables disagree with themselves", "",
+              f"For a run of {PAPER_RUN:g} s, ISE = RMSE² · {PAPER_RUN:g} s. From the paper's "
+              "own RMSE column:", "",
+              f"| table | controller | joint | printed RMSE | printed ISE | RMSE² · "
+              f"{PAPER_RUN:g} s | printed ISE / implied |", "|---|---|---|---:|---:|---:|---:|"]
     for table, law, joint, rmse, ise, implied, ratio in rows:
         lines.append(f"| {table.split('_')[0]} | {LAW_NAMES[law]} | {joint} | {rmse:.4g} | "
                      f"{ise:.4g} | {implied:.4g} | {ratio:.3g} |")
-    off = sum(1 for row in rows if not 0.9 <= row[6] <= 1.1)
-    lines += ["", f"{off} of {len(rows)} printed rows are off by more than 10%, so the printed "
-              "RMSE and ISE columns cannot both be right; our indices satisfy the identity "
-              "exactly.", ""]
+    runs = sum(len(by_law) for by_law in results.values())
+    lines += ["", f"{off} of {len(rows)} printed rows are off by more than 10%"
+              + (", so the printed RMSE and ISE columns cannot both be right. " if off
+                 else ". ")
+              + f"Ours: over our {runs} runs and both joints, RMSE² · T (T = N dt of the run) "
+              f"differs from ISE by at most {identity_deviation(results):.1e} of ISE.", ""]
     lines += ["## A reference a human knee can follow", "",
-              "The literal 0-8 s fit is not a gait: its knee leaves any human range of "
-              "motion. Measured on both profiles (8 s, 1 ms samples):", "",
+              f"Both profiles over {PAPER_RUN:g} s (1 ms samples) against the limits the "
+              f"checks use (hip {np.degrees(limits.position_min[0]):.0f} .. "
+              f"{np.degrees(limits.position_max[0]):.0f} deg, knee "
+              f"{np.degrees(limits.position_min[1]):.0f} .. "
+              f"{np.degrees(limits.position_max[1]):.0f} deg, speeds up to "
+              f"{limits.velocity_max[0]:g} / {limits.velocity_max[1]:g} rad/s):", "",
+              "- " + range_statement("The literal fit `cga_paper`", CgaPaper(), limits),
+              "- " + range_statement("The stride `cga_stride` (0-2 s repeated)", CgaStride(),
+                                     limits), "",
               "| profile | hip range (deg) | knee range (deg) | max hip speed (rad/s) | "
               "max knee speed (rad/s) |", "|---|---|---|---:|---:|",
               _range_line("cga_paper (literal)", CgaPaper()),
               _range_line("cga_stride (0-2 s repeated)", CgaStride()), "",
-              f"Limits used by the checks: hip {np.degrees(limits.position_min[0]):.0f} .. "
-              f"{np.degrees(limits.position_max[0]):.0f} deg, knee "
-              f"{np.degrees(limits.position_min[1]):.0f} .. "
-              f"{np.degrees(limits.position_max[1]):.0f} deg, speeds up to "
-              f"{limits.velocity_max[0]:g} / {limits.velocity_max[1]:g} rad/s.", "",
               "Both controllers on the physiological stride (`stride_*` scenarios):", ""]
-    lines += _ours_table(STRIDE_SCENARIOS, results)
-    lines += ["All indices of the paper scenarios, ours:", ""]
-    lines += _ours_table(PAPER_SCENARIOS, results)
+    lines += _ours_table(STRIDE.scenarios, results)
+    lines += ["## Our extension: the paper's claims checked on the stride", "",
+              "Not the paper's claims as it made them: the paper ran only the literal fit. "
+              "These are the same checks on the stride scenarios "
+              f"({', '.join(f'`{s}`' for s in STRIDE.scenarios)}).", ""]
+    lines += _verdict_table(results, claims, STRIDE)
+    lines += ["## All indices of the paper scenarios, ours", ""]
+    lines += _ours_table(PAPER.scenarios, results)
     lines += ["## Figures", ""]
     for title, path in made.items():
         lines += [f"### {title}", "", f"![{title}]({path.relative_to(out).as_posix()})", ""]

@@ -4,8 +4,8 @@ The paper gives no b0, no ESO discretisation, no initial state, a disturbance
 "0.5 kg" acting as a torque, and a model with two likely typos. Every
 combination of the choices below runs the three paper scenarios with both
 laws on the offline engine (the same numbers as the graph in lockstep); each
-combination is scored by how many of the paper's claims hold and how many of
-its printed table cells it matches within a factor of two.
+combination is scored by how many of the paper's claims hold and which of its
+printed table cells it matches within a factor of two.
 """
 from __future__ import annotations
 
@@ -21,21 +21,24 @@ from exo_controller.errors import DivergenceError
 from exo_plant.model import ExoskeletonModel, PlantParams
 from exo_trajectory.profiles import CgaPaper
 
-from .analysis import disturbance_response, startup_peak
 from .offline import run_offline
 from .paper import (
-    DISTURBANCE_START,
-    DISTURBED_JOINT,
     JOINTS,
+    LAW_NAMES,
     LAWS,
+    NOMINAL_OF,
+    PAPER,
     PAPER_SCENARIOS,
-    RESPONSE_WINDOW,
     TABLE_INDICES,
-    RunSummary,
+    Finding,
     load_paper_tables,
+    run_summary,
     verdicts,
 )
 from .scenario import load_scenario
+
+DOCUMENT = Path(__file__).resolve().parents[2] / "docs" / "reproduction.md"  # the project's
+TOP = 3  # best-ranked combinations whose matched cells the document names
 
 B0_CHOICES = ("1/M_ii(q0)", "(M^-1)_ii(q0)", "inertia")
 MODELS = ("paper", "textbook")
@@ -89,26 +92,35 @@ class Outcome:
     results: dict | None          # {scenario: {law: RunSummary}}, None if a run diverged
     saturated: int                # saturated samples over all runs
     claims: list                  # verdicts
-    cells_within_2x: int          # of the 48 printed table cells
-    rmse_within_2x: int           # of the 12 printed RMSE cells
-    median_log_ratio: float       # median |log10(ours / paper)| over the 48 cells
+    ratios: dict                  # {(table, law, joint, index): ours / printed}, 48 cells
     note: str = ""
 
+    def matched(self) -> list[tuple]:
+        """The printed cells ours match within a factor of 2."""
+        return [cell for cell, ratio in self.ratios.items() if 0.5 <= ratio <= 2.0]
 
-def _score(results: dict, tables: dict) -> tuple[int, int, float]:
-    ratios, rmse_close = [], 0
-    for scenario, key in PAPER_SCENARIOS.items():
-        for law in LAWS:
-            for joint in JOINTS:
-                for index in TABLE_INDICES:
-                    ratio = (results[scenario][law].joints[joint][index]
-                             / tables["tables"][key][law][joint][index])
-                    ratios.append(ratio)
-                    if index == "rmse" and 0.5 <= ratio <= 2.0:
-                        rmse_close += 1
-    ratios = np.array(ratios)
-    within = int(np.sum((ratios >= 0.5) & (ratios <= 2.0)))
-    return within, rmse_close, float(np.median(np.abs(np.log10(ratios))))
+    @property
+    def cells_within_2x(self) -> int:
+        return len(self.matched())
+
+    @property
+    def rmse_within_2x(self) -> int:
+        return sum(1 for cell in self.matched() if cell[3] == "rmse")
+
+    @property
+    def median_log_ratio(self) -> float:
+        """median |log10(ours / printed)| over the cells; inf if it diverged."""
+        if not self.ratios:
+            return math.inf
+        return float(np.median(np.abs(np.log10(list(self.ratios.values())))))
+
+
+def cell_ratios(results: dict, tables: dict) -> dict[tuple, float]:
+    """ours / printed for every cell (table, law, joint, index) of Tables II-IV."""
+    return {(key, law, joint, index): (results[scenario][law].joints[joint][index]
+                                       / tables["tables"][key][law][joint][index])
+            for scenario, key in PAPER_SCENARIOS.items() for law in LAWS for joint in JOINTS
+            for index in TABLE_INDICES}
 
 
 def evaluate(choice: Choice, tables: dict, duration: float | None = None,
@@ -117,41 +129,42 @@ def evaluate(choice: Choice, tables: dict, duration: float | None = None,
     cache = nominal_cache if nominal_cache is not None else {}
     runs, saturated = {}, 0
     try:
-        for scenario in PAPER_SCENARIOS:
-            disturbed = scenario in DISTURBED_JOINT
+        for scenario in PAPER.scenarios:
+            disturbed = scenario in NOMINAL_OF
+            loaded = load_scenario(scenario, overrides(choice, disturbed))
             for law in LAWS:
                 key = (choice.b0, choice.model, choice.start, choice.discretization, law)
                 if not disturbed and key in cache:
                     result = cache[key]
                 else:
-                    loaded = load_scenario(scenario, overrides(choice, disturbed))
                     result = run_offline(loaded, law, duration, trace=True)
                     if not disturbed:
                         cache[key] = result
-                runs[(scenario, law)] = result
+                runs[(scenario, law)] = (result, loaded.plant.disturbance)
                 saturated += sum(result.saturated_ticks)
     except DivergenceError as err:
-        return Outcome(choice, None, saturated, [], 0, 0, math.inf, f"diverged: {err}")
+        return Outcome(choice, None, saturated, [], {}, f"diverged: {err}")
     results = {}
-    for (scenario, law), result in runs.items():
-        t = np.arange(result.samples) * result.dt
-        response = None
-        if scenario in DISTURBED_JOINT:
-            response = disturbance_response(t, result.errors, runs[("paper_nominal", law)].errors,
-                                            DISTURBED_JOINT[scenario], DISTURBANCE_START,
-                                            RESPONSE_WINDOW)
-        results.setdefault(scenario, {})[law] = RunSummary(
-            result.joints, startup_peak(t, result.errors), response)
-    within, rmse_close, median = _score(results, tables)
-    return Outcome(choice, results, saturated, verdicts(results, tables["claims"]), within,
-                   rmse_close, median)
+    for (scenario, law), (result, disturbance) in runs.items():
+        disturbed = None
+        if scenario in NOMINAL_OF:
+            disturbed = (runs[(NOMINAL_OF[scenario], law)][0].errors, disturbance)
+        results.setdefault(scenario, {})[law] = run_summary(
+            result.joints, result.samples, result.dt, np.arange(result.samples) * result.dt,
+            result.errors, disturbed)
+    return Outcome(choice, results, saturated, verdicts(results, tables["claims"]),
+                   cell_ratios(results, tables))
 
 
-def sweep(duration: float | None = None, progress=None) -> list[Outcome]:
+def all_choices() -> list[Choice]:
+    return [Choice(*levels) for levels in itertools.product(*(v for _, v in FACTORS))]
+
+
+def sweep(choices: list[Choice], duration: float | None = None,
+          progress=None) -> list[Outcome]:
     tables = load_paper_tables()
     cache: dict = {}
     outcomes = []
-    choices = [Choice(*levels) for levels in itertools.product(*(v for _, v in FACTORS))]
     started = time.perf_counter()
     for number, choice in enumerate(choices, 1):
         outcomes.append(evaluate(choice, tables, duration, cache))
@@ -188,24 +201,73 @@ def default_choice() -> Choice | None:
     return Choice(b0, variant, STARTS[0], gains.eso_discretization, disturbance)
 
 
-def _held(outcome: Outcome) -> int:
-    return sum(1 for v in outcome.claims if v.holds)
+def _count(outcome: Outcome, finding: Finding) -> int:
+    return sum(1 for v in outcome.claims if v.finding is finding)
+
+
+def _share(group: list[Outcome], claim: int) -> str:
+    """How often claim number ``claim`` holds in ``group`` (and on one reading only)."""
+    full = np.mean([o.claims[claim].finding is Finding.HOLDS for o in group])
+    partly = np.mean([o.claims[claim].finding is Finding.ONE_READING for o in group])
+    return f"{full:.0%}" + (f" (+{partly:.0%} on one reading)" if partly else "")
+
+
+def _which(outcome: Outcome) -> str:
+    held = [f"{i + 1}" if v.finding is Finding.HOLDS else f"{i + 1} (one reading)"
+            for i, v in enumerate(outcome.claims)
+            if v.finding in (Finding.HOLDS, Finding.ONE_READING)]
+    return ", ".join(held) or "none"
 
 
 def rank(outcomes: list[Outcome]) -> list[Outcome]:
-    """Most claims reproduced first, then most printed cells within 2x, then closest."""
-    return sorted(outcomes, key=lambda o: (-_held(o), -o.cells_within_2x, o.median_log_ratio))
+    """Most claims reproduced first (fully, then on one reading), then most printed cells
+    within 2x, then closest."""
+    return sorted(outcomes, key=lambda o: (-_count(o, Finding.HOLDS),
+                                           -_count(o, Finding.ONE_READING),
+                                           -o.cells_within_2x, o.median_log_ratio))
 
 
-def write_study(path: Path, duration: float | None = None, progress=None) -> Path:
-    outcomes = sweep(duration, progress)
+def _cells_table(ranked: list[Outcome], default: Choice | None, tables: dict) -> list[str]:
+    """Per printed cell: how many combinations match it, and whether the default and the
+    best-ranked ones are among them."""
+    marked = [("D", default)] if default is not None else []
+    marked += [(f"#{n}", o.choice) for n, o in enumerate(ranked[:TOP], 1)]
+    matched = {o.choice: set(o.matched()) for o in ranked}
+    lines = ["## Which printed cells are matched", "",
+             f"Per printed cell of Tables II-IV (its value, then how many of the {len(ranked)} "
+             "combinations that ran are within a factor of 2 of it). Then who among them: "
+             f"D = the defaults of config/exo_defaults.yaml, #1-#{TOP} = the best-ranked "
+             "combinations above.", "",
+             "| table | controller | joint | " + " | ".join(i.upper() for i in TABLE_INDICES)
+             + " |", "|---|---|---|" + "---|" * len(TABLE_INDICES)]
+    for key in PAPER_SCENARIOS.values():
+        for law in LAWS:
+            for joint in JOINTS:
+                cells = []
+                for index in TABLE_INDICES:
+                    cell = (key, law, joint, index)
+                    who = " ".join(tag for tag, choice in marked
+                                   if cell in matched.get(choice, ()))
+                    count = sum(1 for o in ranked if cell in matched[o.choice])
+                    cells.append(f"{tables['tables'][key][law][joint][index]:g}: "
+                                 f"{count}/{len(ranked)}" + (f" · {who}" if who else ""))
+                lines.append(f"| {key.split('_')[0]} | {LAW_NAMES[law]} | {joint} | "
+                             + " | ".join(cells) + " |")
+    return lines + [""]
+
+
+def write_study(path: Path, outcomes: list[Outcome], duration: float | None = None) -> Path:
+    """The study's document at ``path`` from the sweep's ``outcomes``."""
     tables = load_paper_tables()
     claims = tables["claims"]
+    cells = len(PAPER_SCENARIOS) * len(LAWS) * len(JOINTS) * len(TABLE_INDICES)
+    rmse_cells = cells // len(TABLE_INDICES)
     ok = [o for o in outcomes if o.results is not None]
+    seconds = duration or load_scenario(PAPER.nominal).trajectory.duration
     lines = ["# Interpretation study", "",
              "Generated by `exo paper --study` (offline engine, identical to the graph in "
-             f"lockstep): {len(outcomes)} combinations x 3 paper scenarios x 2 laws, "
-             f"{duration or 8.0:g} s each.", "",
+             f"lockstep): {len(outcomes)} combinations x {len(PAPER_SCENARIOS)} paper "
+             f"scenarios x {len(LAWS)} laws, {seconds:g} s each.", "",
              "The paper leaves open:", "",
              "- **b0**, never given: scalar b0_i = 1/M_ii(q0) or (M^-1)_ii(q0) at the "
              "reference's start q0, or the `inertia` mode u = M_hat(q) (u0 - z3);",
@@ -216,13 +278,15 @@ def write_study(path: Path, duration: float | None = None, progress=None) -> Pat
              "- **the ESO discretisation**: exact-ZOH current observer or forward Euler;",
              "- **the disturbance \"0.5 kg\"**: a 0.5 N m step torque or a 0.5 kg payload "
              "at the link's end.", "",
-             "Score of a combination: how many of the paper's five claims hold (computed as in "
-             "report.md), how many of the 48 printed cells of Tables II-IV (RMSE, IAE, ISE, "
-             "IAU) ours match within a factor of 2, of which RMSE (12 cells), and the median "
+             f"Score of a combination: how many of the paper's {len(claims)} claims hold "
+             "(computed as in report.md; the chattering claim is read on the tracking error "
+             "and on the torque, and may hold on one reading only), how many of the "
+             f"{cells} printed cells of Tables II-IV (RMSE, IAE, ISE, IAU) ours match within "
+             f"a factor of 2, of which RMSE ({rmse_cells} cells), and the median "
              "|log10(ours / paper)|.", ""]
     lines += ["## Each choice, averaged over all the others", "",
-              "| factor | choice | claims held (of 5) | cells within 2x (of 48) | "
-              "RMSE within 2x (of 12) | median abs log10 ratio | "
+              f"| factor | choice | claims held (of {len(claims)}) | cells within 2x "
+              f"(of {cells}) | RMSE within 2x (of {rmse_cells}) | median abs log10 ratio | "
               + " | ".join(f"claim {i + 1} holds" for i in range(len(claims))) + " |",
               "|---|---|---:|---:|---:|---:|" + "---:|" * len(claims)]
     for f, (factor, levels) in enumerate(FACTORS):
@@ -230,42 +294,46 @@ def write_study(path: Path, duration: float | None = None, progress=None) -> Pat
             group = [o for o in ok if o.choice.levels()[f] == level]
             if not group:
                 continue
-            held = np.mean([_held(o) for o in group])
-            cells = np.mean([o.cells_within_2x for o in group])
+            held = np.mean([_count(o, Finding.HOLDS) for o in group])
+            within = np.mean([o.cells_within_2x for o in group])
             rmse = np.mean([o.rmse_within_2x for o in group])
             med = np.median([o.median_log_ratio for o in group])
-            per_claim = [np.mean([1.0 if o.claims[i].holds else 0.0 for o in group])
-                         for i in range(len(claims))]
-            lines.append(f"| {factor} | {level} | {held:.2f} | {cells:.1f} | {rmse:.1f} | "
-                         f"{med:.2f} | " + " | ".join(f"{p:.0%}" for p in per_claim) + " |")
+            lines.append(f"| {factor} | {level} | {held:.2f} | {within:.1f} | {rmse:.1f} | "
+                         f"{med:.2f} | "
+                         + " | ".join(_share(group, i) for i in range(len(claims))) + " |")
     lines += ["", "Claims: " + "; ".join(f"({i + 1}) {c}" for i, c in enumerate(claims)) + ".",
               ""]
     lines += ["## The combinations, best first", "",
-              "Ranked by claims held, then cells within 2x, then median ratio. Saturated = "
-              "samples at the 500 N m torque limit over the six runs.", "",
+              "Ranked by claims held, then held on one reading, then cells within 2x, then "
+              "median ratio. Saturated = samples at the 500 N m torque limit over the six "
+              "runs.", "",
               "| rank | b0 | model | start | ESO | disturbance | claims held | which | "
               "cells within 2x | RMSE within 2x | median abs log10 ratio | saturated |",
               "|---:|---|---|---|---|---|---:|---|---:|---:|---:|---:|"]
     ranked = rank(ok)
     for number, o in enumerate(ranked, 1):
         c = o.choice
-        which = ", ".join(str(i + 1) for i, v in enumerate(o.claims) if v.holds) or "none"
         lines.append(f"| {number} | {c.b0} | {c.model} | {c.start} | {c.discretization} | "
-                     f"{c.disturbance} | {_held(o)} | {which} | {o.cells_within_2x} | "
-                     f"{o.rmse_within_2x} | {o.median_log_ratio:.2f} | {o.saturated} |")
+                     f"{c.disturbance} | {_count(o, Finding.HOLDS)} | {_which(o)} | "
+                     f"{o.cells_within_2x} | {o.rmse_within_2x} | {o.median_log_ratio:.2f} | "
+                     f"{o.saturated} |")
     failed = [o for o in outcomes if o.results is None]
     if failed:
         lines += ["", f"{len(failed)} combinations diverged:", ""]
         lines += [f"- {o.choice.levels()}: {o.note}" for o in failed]
-    best_rmse = max(ok, key=lambda o: (o.rmse_within_2x, -o.median_log_ratio))
     default = default_choice()
+    lines += [""] + _cells_table(ranked, default, tables)
+    best_rmse = max(ok, key=lambda o: (o.rmse_within_2x, -o.median_log_ratio))
     default_rank = next((n for n, o in enumerate(ranked, 1) if o.choice == default), None)
-    lines += ["", "## What the sweep shows", "",
-              f"- The best-ranked combination reproduces {_held(ranked[0])} of the 5 claims and "
-              f"{ranked[0].cells_within_2x} of 48 printed cells within 2x; no combination "
-              f"reproduces more than {max(_held(o) for o in ok)} claims.",
+    lines += ["## What the sweep shows", "",
+              f"- The best-ranked combination reproduces {_count(ranked[0], Finding.HOLDS)} of "
+              f"the {len(claims)} claims fully and {_count(ranked[0], Finding.ONE_READING)} on "
+              f"one reading (claims {_which(ranked[0])}), and {ranked[0].cells_within_2x} of "
+              f"{cells} printed cells within 2x. The most claims any combination reproduces "
+              f"fully: {max(_count(o, Finding.HOLDS) for o in ok)}.",
               f"- The most printed RMSE cells matched within 2x by any combination: "
-              f"{best_rmse.rmse_within_2x} of 12 ({', '.join(best_rmse.choice.levels())}).",
+              f"{best_rmse.rmse_within_2x} of {rmse_cells} "
+              f"({', '.join(best_rmse.choice.levels())}).",
               "- The printed tables are internally inconsistent (report.md), so no "
               "combination can match all of their cells.",
               (f"- The defaults of config/exo_defaults.yaml are the combination ranked "
@@ -273,8 +341,8 @@ def write_study(path: Path, duration: float | None = None, progress=None) -> Pat
                "- The defaults of config/exo_defaults.yaml are none of these combinations."),
               ""]
     for i, claim in enumerate(claims):
-        share = np.mean([1.0 if o.claims[i].holds else 0.0 for o in ok])
-        lines.append(f"- Claim {i + 1} ({claim}) holds in {share:.0%} of the combinations.")
+        lines.append(f"- Claim {i + 1} ({claim}) holds in {_share(ok, i)} of the "
+                     "combinations.")
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text("\n".join(lines) + "\n", encoding="utf-8")
     return path

@@ -3,14 +3,17 @@
 Samples the resident memory of every node process every 10 s, and reports its
 growth from the first sample after a warm-up to the end, with the tick
 schedule (achieved rate over the first and last tenth, gap p99, missed and
-watchdog ticks) and whether the metrics node and the bag lost samples.
-Usage: python benchmarks/soak.py [--duration 600]
+watchdog ticks) and whether the metrics node and the bag lost samples. Then it
+checks them (see :func:`checks`), prints each check's outcome and exits 1 with
+one line per failed check.
+Usage: python benchmarks/soak.py [--duration 600] [--warmup 30] [--rt-priority N]
 """
 from __future__ import annotations
 
 import argparse
 import os
 import subprocess
+import sys
 import tempfile
 import threading
 import time
@@ -22,6 +25,13 @@ from exo_bringup.scenario import load_scenario
 
 NODES = ("exo_plant", "exo_trajectory", "exo_controller", "exo_metrics")
 ORCHESTRATOR = "orchestrator (this process, with the recorder)"
+PER_SAMPLE_TOPICS = ("/joint_states", "/joint_command", "/exo/eso")
+MAX_RSS_GROWTH = 0.05      # of the RSS after warm-up, in any process
+RATE_TOLERANCE = 0.001     # of the target rate, over the last tenth of the run
+# Without drift the last sample is behind its due time by one wake-up's lateness (0.1-0.3
+# ms in 600 s soaks, the worst single wake-up in them 17.6 ms); more than the plant's
+# command watchdog timeout is more than one late wake-up explains: the schedule lost time.
+MAX_FINAL_LAG_S = 0.020
 
 
 def rss_kib(pid: int) -> int | None:
@@ -44,7 +54,51 @@ def node_pids(out: Path) -> dict[str, int]:
     return pids
 
 
-def main() -> None:
+def rss_growth(series: list[tuple[float, int]], warmup: float) -> tuple[int, int] | None:
+    """(RSS at the first sample after ``warmup``, at the last) in KiB; None with fewer than
+    two samples after it."""
+    after = [rss for when, rss in series if when >= warmup]
+    return (after[0], after[-1]) if len(after) >= 2 else None
+
+
+def checks(document: dict, expected: int, rss: dict[str, list[tuple[float, int]]],
+           warmup: float) -> list[tuple[bool, str]]:
+    """(passed, one line) per check: RSS growth after warm-up per process, the tick
+    schedule's rate over the last tenth and the last sample's lag, samples lost by the
+    metrics node and by the bag."""
+    t = document["timing"]
+    results = []
+    for node, series in rss.items():
+        growth = rss_growth(series, warmup)
+        if growth is None:
+            results.append((False, f"{node}: fewer than two RSS samples after the "
+                                   f"{warmup:g} s warm-up"))
+            continue
+        change = (growth[1] - growth[0]) / growth[0]
+        results.append((change <= MAX_RSS_GROWTH,
+                        f"{node}: RSS grew {change:+.2%} after warm-up (at most "
+                        f"{MAX_RSS_GROWTH:.0%})"))
+    target, last_tenth = t["target_rate_hz"], t["rate_last_tenth_hz"]
+    if last_tenth is None:
+        results.append((False, "tick rate over the last tenth: too few ticks to measure"))
+    else:
+        results.append((abs(last_tenth - target) <= RATE_TOLERANCE * target,
+                        f"tick rate over the last tenth {last_tenth:.3f} Hz (within "
+                        f"{RATE_TOLERANCE:.1%} of {target:g} Hz)"))
+    lag = t["sample_clock_lag_s"]
+    results.append((lag is not None and lag <= MAX_FINAL_LAG_S,
+                    f"last sample {'-' if lag is None else f'{lag * 1e3:.3f}'} ms after its "
+                    f"due time (at most {MAX_FINAL_LAG_S * 1e3:g} ms)"))
+    results.append((document["lost_samples"] == 0,
+                    f"metrics node lost {document['lost_samples']} samples (none allowed)"))
+    counts = {topic: document["bag_messages"][topic] for topic in PER_SAMPLE_TOPICS}
+    results.append((min(counts.values()) >= expected,
+                    "bag holds " + ", ".join(f"{n} {topic}" for topic, n in counts.items())
+                    + f" of {expected} samples each"))
+    return results
+
+
+def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--duration", type=float, default=600.0)
     parser.add_argument("--warmup", type=float, default=30.0)
@@ -89,13 +143,20 @@ def main() -> None:
           f"{document['bag_messages']['/joint_states']} /joint_states, complete "
           f"{document['bag_complete']}, {bag_size / 1e6:.1f} MB")
     for node, series in samples.items():
-        after = [rss for when, rss in series if when >= args.warmup]
-        if len(after) >= 2:
-            growth = 100.0 * (after[-1] - after[0]) / after[0]
-            print(f"{node}: RSS {after[0] / 1024:.1f} MiB after {args.warmup:g} s -> "
-                  f"{after[-1] / 1024:.1f} MiB at the end ({growth:+.2f}%), peak "
-                  f"{max(after) / 1024:.1f} MiB")
+        growth = rss_growth(series, args.warmup)
+        if growth is not None:
+            print(f"{node}: RSS {growth[0] / 1024:.1f} MiB after {args.warmup:g} s -> "
+                  f"{growth[1] / 1024:.1f} MiB at the end, peak "
+                  f"{max(rss for _, rss in series) / 1024:.1f} MiB")
+    expected = round(args.duration / scenario.plant.dt)
+    results = checks(document, expected, samples, args.warmup)
+    for passed, line in results:
+        print(f"{'pass' if passed else 'FAIL'}: {line}")
+    failed = [line for passed, line in results if not passed]
+    for line in failed:
+        print(f"soak: failed: {line}", file=sys.stderr)
+    return 1 if failed else 0
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())

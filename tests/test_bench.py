@@ -2,11 +2,15 @@
 import json
 import subprocess
 import sys
+import time
+from pathlib import Path
 
 import pytest
 
+from exo_bringup import bench
 from exo_bringup.floors import FloorUnsupported, run_numpy_floor
 from exo_bringup.offline import run_offline
+from exo_bringup.orchestrator import GraphError
 from exo_bringup.scenario import load_scenario
 from exo_common.realtime import fifo_permitted
 
@@ -41,43 +45,123 @@ def test_quick_bench_writes_the_documented_json(tmp_path):
                              str(out)], capture_output=True, text=True, timeout=300)
     assert result.returncode == 0, result.stderr
     document = json.loads(out.read_text())
-    default_priority = 50 if fifo_permitted(50) else 0  # exo run's default in realtime
-    assert document["schema"] == "exo-bench/1" and document["quick"] is True
+    fifo = fifo_permitted(50)  # exo run's default in realtime where permitted
+    assert document["schema"] == "exo-bench/2" and document["quick"] is True
+    assert document["sched_fifo_permitted"] is fifo
     assert {"cpu", "cores", "python", "rclpy", "rmw"} <= set(document["machine"])
     offline = document["offline"]
     _spread(offline["run_s"])
     _spread(offline["floor"]["run_s"])
     assert offline["samples"] == 8000 and _number(offline["ticks_per_s"])
     assert _number(offline["speedup_over_floor"])
-    for variant in ("executor", "hot_path", "paced"):
-        pingpong = document["pingpong"][variant]
-        assert pingpong["round_trips"] > 0 and pingpong["hops_per_round_trip"] == 2
-        assert pingpong["realtime_priority"] == (default_priority if variant == "paced" else 0)
-        assert all(_number(pingpong["rtt_us"][key]) for key in ("p50", "p99", "max"))
-    for variant in ("executor", "hot_path"):
-        assert _number(document["pingpong"][variant]["round_trips_per_s"])
-    paced = document["pingpong"]["paced"]
-    assert paced["period_s"] == 0.001 and "round_trips_per_s" not in paced
-    assert isinstance(paced["late"], int) and isinstance(paced["lost"], int)
+    pingpong = document["pingpong"]
+    fifo_pingpongs = {"hot_path_sched_fifo", "paced_sched_fifo"}
+    assert set(pingpong) == {"executor", "hot_path", "paced"} | (fifo_pingpongs if fifo else set())
+    for key, figures in pingpong.items():
+        assert figures["round_trips"] > 0 and _number(figures["connect_s"])
+        assert figures["realtime_priority"] == (50 if key in fifo_pingpongs else 0)
+        assert all(_number(figures["rtt_us"][k]) for k in ("p50", "p99", "max"))
+        paced = key.startswith("paced")
+        assert ("round_trips_per_s" in figures) is not paced
+        if paced:
+            assert isinstance(figures["late"], int) and isinstance(figures["lost"], int)
+        else:
+            assert _number(figures["round_trips_per_s"])
     lockstep = document["lockstep"]
-    lockstep_runs = ("no_recording", "recording") + (("sched_fifo",) if default_priority else ())
+    lockstep_runs = ("no_recording", "recording") + (("sched_fifo",) if fifo else ())
+    assert ("sched_fifo" in lockstep) is fifo
     for key in lockstep_runs:
-        _spread(lockstep[key]["real_time_factor"])
-    assert lockstep["no_recording"]["realtime_priority"] == 0  # lockstep's default
-    assert lockstep["recording"]["realtime_priority"] == 0
-    assert ("sched_fifo" in lockstep) == bool(default_priority)
-    best = max(document["pingpong"][v]["round_trips_per_s"] for v in ("executor", "hot_path"))
-    assert lockstep["ceiling_real_time_factor"] == pytest.approx(best / 1000.0)
-    _spread(document["startup"]["startup_s"])
+        run = lockstep[key]
+        _spread(run["real_time_factor"])
+        assert run["realtime_priority"] == (50 if key == "sched_fifo" else 0)
+        # each ceiling from the free-running ping-pong under the run's own scheduling
+        ceiling = pingpong[run["ceiling_from"].removeprefix("pingpong.")]
+        assert "round_trips_per_s" in ceiling
+        assert ceiling["realtime_priority"] == run["realtime_priority"]
+        assert _number(run["ceiling_real_time_factor"]) and _number(run["fraction_of_ceiling"])
+    startup = document["startup"]
+    _spread(startup["startup_s"])
+    _spread(startup["floor_s"])
+    assert _number(startup["over_floor"])
     realtime = document["realtime"]
-    fifo = realtime["sched_fifo"]  # a second realtime run, or why SCHED_FIFO was refused
-    assert fifo["realtime_priority"] == 50 and realtime["realtime_priority"] == 0
-    runs = (realtime,) if "refused" in fifo else (realtime, fifo)
-    assert document["startup"]["runs"] == len(lockstep_runs) + len(runs)
-    for run in runs:
+    assert ("sched_fifo" in realtime) is fifo
+    runs = (realtime, realtime["sched_fifo"]) if fifo else (realtime,)
+    assert startup["runs"] == len(lockstep_runs) + len(runs)
+    for run, priority in zip(runs, (0, 50), strict=False):
+        assert run["realtime_priority"] == priority and run["recording"] is True
+        # each latency against the paced ping-pong under the run's own scheduling
+        floor = pingpong[run["latency_floor_from"].removeprefix("pingpong.")]
+        assert "period_s" in floor and floor["realtime_priority"] == priority
         assert all(_number(run["latency_ms"][key]) for key in ("p50", "p99", "max"))
-        assert isinstance(run["missed_ticks"], int) and run["lost_samples"] == 0
+        assert _number(run["latency_p99_over_floor_p99"]) and _number(run["tick_gap_ms"]["p99"])
+        for key in ("catch_up_ticks", "late_ticks", "stale_command_ticks",
+                    "commands_missed_tick", "metrics_lost_samples", "bag_lost_samples"):
+            assert isinstance(run[key], int) and run[key] >= 0, key
+        assert set(run["bag_samples"]) == {"/joint_states", "/joint_command", "/exo/eso"}
+        assert run["expected_samples"] > 0
         assert isinstance(run["meets_goal"], bool)
     for section in ("offline", "lockstep", "startup", "realtime"):
         assert isinstance(document[section]["meets_goal"], bool)
+    assert "events_executor" not in pingpong  # only when asked for
     assert "lockstep real-time factor" in result.stdout and "machine:" in result.stdout
+
+
+def test_a_failed_sched_fifo_run_fails_the_bench_instead_of_counting_as_refused(
+        tmp_path, monkeypatch):
+    figures = {"round_trips_per_s": 4000.0, "connect_s": 0.3,
+               "rtt_us": {"p50": 200.0, "p99": 400.0, "max": 900.0}}
+    pingpong = dict.fromkeys(("hot_path", "hot_path_sched_fifo", "paced", "paced_sched_fifo"),
+                             figures)
+
+    def run_graph(request):
+        if request.mode == "realtime" and request.realtime_priority:
+            raise GraphError("run stalled at t = 1.000 s: no progress for 30 s")
+        latency = {"p50": 0.2, "p99": 0.5, "max": 1.0}
+        timing = {"real_time_factor": 2.0, "startup_s": 1.0,
+                  "realtime_priority": request.realtime_priority, "achieved_rate_hz": 1000.0,
+                  "tick_gap_ms": latency, "tick_lateness_ms": latency, "catch_up_ticks": 0,
+                  "late_ticks": 0, "latency_ms": latency, "stale_command_ticks": 0,
+                  "commands_missed_tick": 0}
+        return {"timing": timing, "lost_samples": 0,
+                "bag_messages": dict.fromkeys(bench.PER_SAMPLE_TOPICS, 3000)}
+
+    monkeypatch.setattr(bench, "run_graph", run_graph)
+    with pytest.raises(GraphError, match="stalled"):
+        bench.bench_graph(bench.QUICK, pingpong, 50, lambda line: None, tmp_path)
+
+
+def test_a_hung_measurement_is_recorded_and_ended_with_the_processes_it_started(tmp_path):
+    pid_file = tmp_path / "child.pid"
+    hangs = ("import pathlib, subprocess, sys, time\n"
+             "child = subprocess.Popen([sys.executable, '-c', 'import time; time.sleep(60)'],\n"
+             "                         stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)\n"
+             f"pathlib.Path({str(pid_file)!r}).write_text(str(child.pid))\n"
+             "time.sleep(60)\n")
+    assert bench.measure_in_subprocess([sys.executable, "-c", hangs], timeout=2.0) == \
+        {"outcome": "hung after 2 s"}
+    status = Path(f"/proc/{pid_file.read_text()}/status")
+    deadline = time.monotonic() + 5.0
+    while _running(status) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert not _running(status)
+
+
+def _running(status: Path) -> bool:
+    """Whether the process of a /proc/PID/status is alive (a zombie has ended)."""
+    try:
+        return "\tZ" not in next(line for line in status.read_text().splitlines()
+                                 if line.startswith("State:"))
+    except FileNotFoundError:
+        return False
+
+
+def test_a_failed_measurement_is_recorded_with_its_last_line():
+    fails = "import sys; print('starting', file=sys.stderr); sys.exit('error: no round trip')"
+    assert bench.measure_in_subprocess([sys.executable, "-c", fails], timeout=30.0) == \
+        {"outcome": "failed with status 1: error: no round trip"}
+
+
+def test_a_measurement_that_ran_is_recorded_with_its_figures():
+    runs = "import json; print(json.dumps({'round_trips_per_s': 3000.0}))"
+    assert bench.measure_in_subprocess([sys.executable, "-c", runs], timeout=30.0) == \
+        {"outcome": "ran", "round_trips_per_s": 3000.0}

@@ -3,24 +3,32 @@
 * offline: one 8 s paper run at 1 kHz (median of repeats) against the numpy
   floor (:mod:`exo_bringup.floors`, the same loop with numpy arrays per tick);
 * ping-pong: raw publish/subscribe round trips between two processes
-  (:mod:`exo_bringup.pingpong`), rclpy's executor and the HotPath wait loop;
+  (:mod:`exo_bringup.pingpong`), rclpy's executor and the HotPath wait loop,
+  free-running and paced at 1 kHz; with ``try_events_executor`` also
+  rclpy.experimental.EventsExecutor, in a subprocess with a hard timeout;
 * lockstep graph: real-time factor of the paper run with recording off and on,
-  against the ceiling the ping-pong sets (one lockstep sample is one round
-  trip of two hops);
-* start-up: process start to connected graph, over every graph run;
-* realtime graph: achieved rate, state-to-command latency (against the
-  round-trip time of a ping-pong paced at 1 kHz, its floor), ticks without a
-  fresh command; a second run under SCHED_FIFO where that is permitted.
+  against the ceiling the free-running ping-pong sets (:func:`lockstep_ceiling`);
+* start-up: process start to connected graph, over every graph run, against the
+  ping-pong's echo process start to connection;
+* realtime graph, recording: achieved rate, the plant's schedule (tick gaps,
+  ticks caught up), state-to-command latency (against the round-trip time of
+  the paced ping-pong, its floor), stale-command ticks, samples lost by the
+  metrics node and the bag.
 
-The document (``--out FILE``) is JSON with the layout :data:`SCHEMA`; the
-table goes to stdout and one progress line per measurement to stderr.
+Where SCHED_FIFO is permitted, the ping-pong, the lockstep and the realtime runs
+are each measured under normal scheduling and under SCHED_FIFO, and every figure
+is paired with the floor measured under its own scheduling. The document
+(``--out FILE``) is JSON with the layout :data:`SCHEMA`; the table goes to stdout
+and one progress line per measurement to stderr.
 """
 from __future__ import annotations
 
 import json
 import os
 import platform
+import signal
 import statistics
+import subprocess
 import sys
 import tempfile
 from dataclasses import dataclass
@@ -34,13 +42,28 @@ from .orchestrator import (
     default_rt_priority,
     run_graph,
 )
+from .pingpong import HOPS_PER_ROUND_TRIP
 
-SCHEMA = "exo-bench/1"
+SCHEMA = "exo-bench/2"
 SCENARIO = "paper_nominal"
 CONTROLLER = "pd_adrc"
 PACED_PERIOD = 0.001  # s between pings of the paced ping-pong: the plant's dt
 GOALS = {"offline_run_s": 0.05, "lockstep_real_time_factor": 5.0,
-         "realtime_latency_p99_ms": 0.3, "realtime_missed_ticks": 0, "startup_s": 2.0}
+         "realtime_latency_p99_ms": 0.3,
+         # no missed tick of the plant's schedule: no sample integrated over a period late
+         "realtime_catch_up_ticks": 0,
+         "realtime_lost_samples": 0, "startup_s": 2.0}
+# One lockstep sample is one handshake over these topics: the plant publishes
+# /joint_states, the controller answers on /joint_command. The reference is sent
+# ahead in chunks and waits for no one, so it is not a hop.
+LOCKSTEP_HANDSHAKE = ("/joint_states", "/joint_command")
+HOPS_PER_SAMPLE = len(LOCKSTEP_HANDSHAKE)
+# what a realtime run records once per sample
+PER_SAMPLE_TOPICS = ("/joint_states", "/joint_command", "/exo/eso")
+# s beyond the measured seconds before the EventsExecutor ping-pong counts as hung: start-up
+# and connection (about 1 s), warm-up, the ping-pong's own 5 s stop margin, and 5 s for an
+# echo process that ignores SIGTERM
+EVENTS_EXECUTOR_SLACK = 20.0
 
 
 @dataclass(frozen=True)
@@ -59,13 +82,13 @@ QUICK = Plan(offline_repeats=5, floor_repeats=1, graph_duration=3.0, graph_repea
              realtime_duration=3.0, pingpong_seconds=2.0)
 
 
+def lockstep_ceiling(round_trips_per_s: float, samples_per_s: float) -> float:
+    """The real-time factor of a lockstep graph whose every hop costs a ping-pong hop."""
+    return round_trips_per_s * HOPS_PER_ROUND_TRIP / HOPS_PER_SAMPLE / samples_per_s
+
+
 def _ms(value: float | None) -> str:
     return "-" if value is None else f"{value:.3f}"
-
-
-def _scheduling(section: dict) -> str:
-    priority = section["realtime_priority"]
-    return f", SCHED_FIFO {priority}" if priority else ""
 
 
 def _spread(values: list[float]) -> dict[str, float]:
@@ -127,40 +150,78 @@ def bench_offline(plan: Plan, say) -> dict:
             "speedup_over_floor": floor_s / run_s}
 
 
-def bench_pingpong(plan: Plan, say) -> dict:
+def bench_pingpong(plan: Plan, fifo_priority: int, say) -> dict:
+    """Free-running on both loops (the lockstep ceiling: plant and controller use the hot
+    path) and paced at the plant's dt (the realtime latency floor), under normal
+    scheduling and, with ``fifo_priority``, the hot path under SCHED_FIFO too."""
     from .pingpong import measure
 
-    # each under the scheduling exo run gives the plant and the controller by default:
-    # normal in lockstep (the free-running floor), SCHED_FIFO where permitted in realtime
+    runs = [("executor", "executor", None, 0), ("hot_path", "hot_path", None, 0),
+            ("paced", "hot_path", PACED_PERIOD, 0)]
+    if fifo_priority:
+        runs += [("hot_path_sched_fifo", "hot_path", None, fifo_priority),
+                 ("paced_sched_fifo", "hot_path", PACED_PERIOD, fifo_priority)]
     results = {}
-    for hot_path in (False, True):
-        figures = measure(plan.pingpong_seconds, hot_path)
-        results[figures["variant"]] = figures
-        say(f"ping-pong ({figures['variant']}): {figures['round_trips_per_s']:,.0f} round "
-            f"trips/s, p50 {figures['rtt_us']['p50']:.0f} us")
-    # one ping per period, as the realtime plant publishes: the floor of its latency
-    paced = measure(plan.pingpong_seconds, True, period=PACED_PERIOD,
-                    priority=default_rt_priority())
-    results["paced"] = paced
-    say(f"ping-pong (paced at {PACED_PERIOD * 1e3:g} ms): rtt p50/p99 "
-        f"{paced['rtt_us']['p50']:.0f}/{paced['rtt_us']['p99']:.0f} us, {paced['late']} late")
+    for key, loop, period, priority in runs:
+        figures = results[key] = measure(plan.pingpong_seconds, loop, period=period,
+                                         priority=priority)
+        rtt = figures["rtt_us"]
+        if period is None:
+            say(f"ping-pong ({key}): {figures['round_trips_per_s']:,.0f} round trips/s, "
+                f"p50 {rtt['p50']:.0f} us")
+        else:
+            say(f"ping-pong ({key}, one per {period * 1e3:g} ms): rtt p50/p99 "
+                f"{rtt['p50']:.0f}/{rtt['p99']:.0f} us, {figures['late']} late")
     return results
 
 
-def bench_graph(plan: Plan, pingpong: dict, say, workdir: Path) -> tuple[dict, dict, dict]:
-    """(lockstep, startup, realtime) sections."""
+def measure_in_subprocess(command: list[str], timeout: float) -> dict:
+    """Run a measuring ``command`` that prints its figures as JSON: {"outcome": "ran",
+    **figures}, or the outcome alone if it failed or outlived ``timeout``."""
+    # its own session, so a hang is ended together with the processes it started
+    process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                               text=True, start_new_session=True)
+    try:
+        stdout, stderr = process.communicate(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        os.killpg(process.pid, signal.SIGKILL)
+        process.communicate()
+        return {"outcome": f"hung after {timeout:g} s"}
+    if process.returncode != 0:
+        last = (stderr.strip().splitlines() or ["no output"])[-1]
+        return {"outcome": f"failed with status {process.returncode}: {last}"}
+    return {"outcome": "ran", **json.loads(stdout)}
+
+
+def bench_events_executor(plan: Plan, say) -> dict:
+    """The free-running ping-pong with rclpy.experimental.EventsExecutor at both ends."""
+    timeout = plan.pingpong_seconds + EVENTS_EXECUTOR_SLACK
+    result = measure_in_subprocess(
+        [sys.executable, "-m", "exo_bringup.pingpong", "--measure", str(plan.pingpong_seconds),
+         "--loop", "events_executor"], timeout)
+    rate = (f", {result['round_trips_per_s']:,.0f} round trips/s"
+            if "round_trips_per_s" in result else "")
+    say(f"ping-pong (events_executor): {result['outcome']}{rate}")
+    return result
+
+
+def bench_graph(plan: Plan, pingpong: dict, fifo_priority: int, say,
+                workdir: Path) -> tuple[dict, dict, dict]:
+    """(lockstep, startup, realtime) sections; the SCHED_FIFO runs with ``fifo_priority``."""
     from .scenario import load_scenario
 
     scenario = load_scenario(SCENARIO)
-    samples_per_sim_s = 1.0 / scenario.plant.dt
+    samples_per_s = 1.0 / scenario.plant.dt
     startups = []
     lockstep = {"scenario": SCENARIO, "controller": CONTROLLER,
-                "duration_s": plan.graph_duration, "repeats": plan.graph_repeats}
-    # exo run's default scheduling for lockstep (normal), then SCHED_FIFO where permitted
-    variants = [("no_recording", False, None), ("recording", True, None)]
-    if default_rt_priority():
-        variants.append(("sched_fifo", False, DEFAULT_RT_PRIORITY))
-    for key, recording, priority in variants:
+                "duration_s": plan.graph_duration, "repeats": plan.graph_repeats,
+                "hops_per_sample": HOPS_PER_SAMPLE}
+    # exo run's default scheduling for lockstep (normal), then SCHED_FIFO where permitted;
+    # each against the free-running hot-path ping-pong under the same scheduling
+    variants = [("no_recording", False, 0, "hot_path"), ("recording", True, 0, "hot_path")]
+    if fifo_priority:
+        variants.append(("sched_fifo", False, fifo_priority, "hot_path_sched_fifo"))
+    for key, recording, priority, ceiling_from in variants:
         rates = []
         for i in range(plan.graph_repeats):
             out = workdir / f"lockstep_{key}_{i}"
@@ -172,84 +233,116 @@ def bench_graph(plan: Plan, pingpong: dict, say, workdir: Path) -> tuple[dict, d
             if document["lost_samples"]:
                 raise GraphError(f"lockstep run: exo_metrics lost {document['lost_samples']} "
                                  "samples; the figures would not be of a whole run")
+        ceiling = lockstep_ceiling(pingpong[ceiling_from]["round_trips_per_s"], samples_per_s)
         lockstep[key] = {"real_time_factor": _spread(rates),
-                         "realtime_priority": document["timing"]["realtime_priority"]}
-        say(f"lockstep, {key.replace('_', ' ')}: {statistics.median(rates):.2f}x real time")
-    best = max(pingpong[v]["round_trips_per_s"] for v in ("executor", "hot_path"))
-    ceiling = best / samples_per_sim_s  # one sample = one round trip of two hops
+                         "realtime_priority": document["timing"]["realtime_priority"],
+                         "ceiling_real_time_factor": ceiling,
+                         "ceiling_from": f"pingpong.{ceiling_from}",
+                         "fraction_of_ceiling": statistics.median(rates) / ceiling}
+        say(f"lockstep, {key.replace('_', ' ')}: {statistics.median(rates):.2f}x real time, "
+            f"ceiling {ceiling:.2f}")
     rate = lockstep["no_recording"]["real_time_factor"]["median"]
-    lockstep.update({
-        "goal_real_time_factor": GOALS["lockstep_real_time_factor"],
-        "meets_goal": rate >= GOALS["lockstep_real_time_factor"],
-        "ceiling_real_time_factor": ceiling, "hops_per_sample": 2,
-        "fraction_of_ceiling": rate / ceiling,
-        "fraction_of_ceiling_recording":
-            lockstep["recording"]["real_time_factor"]["median"] / ceiling})
+    lockstep.update(goal_real_time_factor=GOALS["lockstep_real_time_factor"],
+                    meets_goal=rate >= GOALS["lockstep_real_time_factor"])
 
-    rtt_ms = {k: v / 1e3 for k, v in pingpong["paced"]["rtt_us"].items()}
     # normal scheduling first (what `exo run` gets where SCHED_FIFO is not permitted)
-    realtime = _realtime(scenario, plan, workdir / "realtime", 0, rtt_ms, startups, say)
-    try:
+    realtime = _realtime(scenario, plan, workdir / "realtime", 0, pingpong, "paced",
+                         startups, say)
+    if fifo_priority:
         realtime["sched_fifo"] = _realtime(scenario, plan, workdir / "realtime_fifo",
-                                           DEFAULT_RT_PRIORITY, rtt_ms, startups, say)
-    except GraphError as err:  # not permitted here (needs root, CAP_SYS_NICE or RLIMIT_RTPRIO)
-        realtime["sched_fifo"] = {"realtime_priority": DEFAULT_RT_PRIORITY, "refused": str(err)}
-        say(f"realtime (SCHED_FIFO {DEFAULT_RT_PRIORITY}): refused: {err}")
+                                           fifo_priority, pingpong, "paced_sched_fifo",
+                                           startups, say)
+    # the start-up floor: one rclpy process started and one peer discovered (the
+    # ping-pong's echo process, from its start until both of its topics are matched)
+    connects = [figures["connect_s"] for figures in pingpong.values()]
+    startup_s = statistics.median(startups)
     startup = {"runs": len(startups), "startup_s": _spread(startups),
-               "goal_s": GOALS["startup_s"],
-               "meets_goal": statistics.median(startups) <= GOALS["startup_s"]}
+               "goal_s": GOALS["startup_s"], "meets_goal": startup_s <= GOALS["startup_s"],
+               "floor_s": _spread(connects),
+               "over_floor": startup_s / statistics.median(connects)}
     return lockstep, startup, realtime
 
 
-def _realtime(scenario, plan: Plan, out: Path, priority: int, rtt_ms: dict,
+def _realtime(scenario, plan: Plan, out: Path, priority: int, pingpong: dict, floor_from: str,
               startups: list, say) -> dict:
-
     document = run_graph(RunRequest(scenario, CONTROLLER, mode="realtime",
-                                    duration=plan.realtime_duration, out=out,
+                                    duration=plan.realtime_duration, out=out, bag=out / "bag",
                                     realtime_priority=priority))
     startups.append(document["timing"]["startup_s"])
     t = document["timing"]
-    missed = t["stale_command_ticks"]
-    p99 = t["latency_ms"]["p99"]
+    expected = round(plan.realtime_duration / scenario.plant.dt)
+    bag_samples = {topic: document["bag_messages"][topic] for topic in PER_SAMPLE_TOPICS}
+    bag_lost = max(0, expected - min(bag_samples.values()))
+    metrics_lost = document["lost_samples"]
+    latency = t["latency_ms"]
+    floor = {key: value / 1e3 for key, value in pingpong[floor_from]["rtt_us"].items()}
+    p99_ratio = latency["p99"] / floor["p99"] if latency["p99"] is not None else None
     say(f"realtime ({f'SCHED_FIFO {priority}' if priority else 'normal scheduling'}): "
-        f"{t['achieved_rate_hz']:.1f} Hz, latency p99 {_ms(p99)} ms, {missed} missed ticks")
+        f"{t['achieved_rate_hz']:.1f} Hz, tick gap p99 {_ms(t['tick_gap_ms']['p99'])} ms, "
+        f"{t['catch_up_ticks']} caught up, latency p99 {_ms(latency['p99'])} ms, "
+        f"{t['stale_command_ticks']} stale-command ticks, lost {metrics_lost} (metrics) / "
+        f"{bag_lost} (bag)")
     return {
         "scenario": SCENARIO, "controller": CONTROLLER, "duration_s": plan.realtime_duration,
-        "recording": False, "realtime_priority": priority,
+        "recording": True, "realtime_priority": priority,
         "achieved_rate_hz": t["achieved_rate_hz"],
-        "latency_ms": t["latency_ms"], "tick_gap_ms": t["tick_gap_ms"],
-        "tick_lateness_ms": t["tick_lateness_ms"], "catch_up_ticks": t["catch_up_ticks"],
-        # a tick that applied an older command because the one for its sample was late
-        "missed_ticks": missed, "commands_missed_tick": t["commands_missed_tick"],
-        "lost_samples": document["lost_samples"],
+        # the plant's own schedule: gaps between ticks, how late each tick came after its
+        # sample's due time, samples integrated over a period late (its missed ticks,
+        # caught up) and wake-ups over 1.5 periods apart
+        "tick_gap_ms": t["tick_gap_ms"], "tick_lateness_ms": t["tick_lateness_ms"],
+        "catch_up_ticks": t["catch_up_ticks"], "late_ticks": t["late_ticks"],
+        "latency_ms": latency,
+        # state out and command back: one round trip at the plant's pace, same scheduling
+        "latency_floor_ms": floor, "latency_floor_from": f"pingpong.{floor_from}",
+        "latency_p99_over_floor_p99": p99_ratio,
+        # ticks that applied an older command because the one for their sample came late:
+        # the command missed its tick, the schedule did not
+        "stale_command_ticks": t["stale_command_ticks"],
+        "commands_missed_tick": t["commands_missed_tick"],
+        "expected_samples": expected, "metrics_lost_samples": metrics_lost,
+        "bag_samples": bag_samples, "bag_lost_samples": bag_lost,
         "goal_latency_p99_ms": GOALS["realtime_latency_p99_ms"],
-        "goal_missed_ticks": GOALS["realtime_missed_ticks"],
-        "meets_goal": (p99 is not None and p99 <= GOALS["realtime_latency_p99_ms"]
-                       and missed <= GOALS["realtime_missed_ticks"]),
-        # state out and command back: one round trip at the plant's pace
-        "latency_floor_ms": rtt_ms,
+        "goal_catch_up_ticks": GOALS["realtime_catch_up_ticks"],
+        "goal_lost_samples": GOALS["realtime_lost_samples"],
+        "meets_goal": (latency["p99"] is not None
+                       and latency["p99"] <= GOALS["realtime_latency_p99_ms"]
+                       and t["catch_up_ticks"] <= GOALS["realtime_catch_up_ticks"]
+                       and max(metrics_lost, bag_lost) <= GOALS["realtime_lost_samples"]),
     }
 
 
-def run_bench(quick: bool, say=lambda line: None) -> dict:
+def run_bench(quick: bool, try_events_executor: bool = False, say=lambda line: None) -> dict:
     """Every measurement of ``exo bench``; the JSON document."""
     plan = QUICK if quick else FULL
+    # decided once: a SCHED_FIFO run that then fails is a failure, not a refusal
+    fifo_priority = default_rt_priority()
+    if not fifo_priority:
+        say(f"SCHED_FIFO {DEFAULT_RT_PRIORITY} is not permitted here (it needs root, "
+            "CAP_SYS_NICE or RLIMIT_RTPRIO): normal scheduling only")
     document = {"schema": SCHEMA, "quick": quick, "machine": machine(),
-                "plan": plan.__dict__, "goals": GOALS}
+                "plan": plan.__dict__, "goals": GOALS,
+                "sched_fifo_permitted": bool(fifo_priority),
+                "sched_fifo_priority": DEFAULT_RT_PRIORITY}
     document["offline"] = bench_offline(plan, say)
-    document["pingpong"] = bench_pingpong(plan, say)
+    document["pingpong"] = bench_pingpong(plan, fifo_priority, say)
     with tempfile.TemporaryDirectory(prefix="exo-bench-") as tmp:
-        lockstep, startup, realtime = bench_graph(plan, document["pingpong"], say, Path(tmp))
+        lockstep, startup, realtime = bench_graph(plan, document["pingpong"], fifo_priority,
+                                                  say, Path(tmp))
     document.update(lockstep=lockstep, startup=startup, realtime=realtime)
+    if try_events_executor:  # last: its start-up is not one of the start-up floor's
+        document["pingpong"]["events_executor"] = bench_events_executor(plan, say)
     return document
+
+
+def _rtt_ms(figures: dict) -> str:
+    return f"{figures['rtt_us']['p50'] / 1e3:.3f}/{figures['rtt_us']['p99'] / 1e3:.3f}"
 
 
 def table(document: dict) -> str:
     """The figures, goals, floors and ratios as an aligned text table."""
     off, pp = document["offline"], document["pingpong"]
     ls, st, rt = document["lockstep"], document["startup"], document["realtime"]
-    rtf = ls["no_recording"]["real_time_factor"]["median"]
-    rtf_bag = ls["recording"]["real_time_factor"]["median"]
+    fifo = f"SCHED_FIFO {document['sched_fifo_priority']}"
     rows = [
         ("figure", "ours", "goal", "floor / ceiling", "ratio"),
         (f"offline {off['duration_s']:g} s run, s", f"{off['run_s']['median']:.4f}",
@@ -262,44 +355,61 @@ def table(document: dict) -> str:
          "", "", ""),
         ("ping-pong round trips/s (hot path)", f"{pp['hot_path']['round_trips_per_s']:,.0f}",
          "", "", ""),
-        ("ping-pong paced at 1 kHz: rtt p50/p99, ms",
-         f"{pp['paced']['rtt_us']['p50'] / 1e3:.3f}/{pp['paced']['rtt_us']['p99'] / 1e3:.3f}",
-         "", "", f"{pp['paced']['late']} of {pp['paced']['pings']} late"),
-        (f"lockstep real-time factor{_scheduling(ls['no_recording'])}", f"{rtf:.2f}",
-         f">= {ls['goal_real_time_factor']:g}",
-         f"ceiling {ls['ceiling_real_time_factor']:.2f}",
-         f"{ls['fraction_of_ceiling']:.0%} of ceiling"),
-        ("lockstep real-time factor, recording", f"{rtf_bag:.2f}", "",
-         f"ceiling {ls['ceiling_real_time_factor']:.2f}",
-         f"{ls['fraction_of_ceiling_recording']:.0%} of ceiling"),
-
-        ("start-up to connected graph, s", f"{st['startup_s']['median']:.2f}",
-         f"<= {st['goal_s']:g}", "", f"max {st['startup_s']['max']:.2f}"),
     ]
-    if "sched_fifo" in ls:  # after the other lockstep rows
-        rows.insert(-1, (f"lockstep real-time factor, SCHED_FIFO {DEFAULT_RT_PRIORITY}",
-                         f"{ls['sched_fifo']['real_time_factor']['median']:.2f}", "",
-                         f"ceiling {ls['ceiling_real_time_factor']:.2f}", ""))
+    if "hot_path_sched_fifo" in pp:
+        rows.append((f"ping-pong round trips/s (hot path, {fifo})",
+                     f"{pp['hot_path_sched_fifo']['round_trips_per_s']:,.0f}", "", "", ""))
+    for key, label in (("paced", ""), ("paced_sched_fifo", f", {fifo}")):
+        if key in pp:
+            rows.append((f"ping-pong paced at 1 kHz{label}: rtt p50/p99, ms",
+                         _rtt_ms(pp[key]), "", "",
+                         f"{pp[key]['late']} of {pp[key]['pings']} late"))
+    if "events_executor" in pp:
+        events = pp["events_executor"]
+        rows.append(("ping-pong round trips/s (EventsExecutor)",
+                     f"{events['round_trips_per_s']:,.0f}" if "round_trips_per_s" in events
+                     else events["outcome"], "", "", ""))
+    for key, label in (("no_recording", ""), ("recording", ", recording"),
+                       ("sched_fifo", f", {fifo}")):
+        if key in ls:
+            run = ls[key]
+            rows.append((f"lockstep real-time factor{label}",
+                         f"{run['real_time_factor']['median']:.2f}",
+                         f">= {ls['goal_real_time_factor']:g}" if key == "no_recording" else "",
+                         f"ceiling {run['ceiling_real_time_factor']:.2f}",
+                         f"{run['fraction_of_ceiling']:.0%} of ceiling"))
+    rows.append(("start-up to connected graph, s", f"{st['startup_s']['median']:.2f}",
+                 f"<= {st['goal_s']:g}", f"ping-pong connect {st['floor_s']['median']:.2f}",
+                 f"{st['over_floor']:.1f}x floor, max {st['startup_s']['max']:.2f}"))
     for label, run in (("realtime, normal scheduling", rt),
-                       (f"realtime, SCHED_FIFO {DEFAULT_RT_PRIORITY}", rt["sched_fifo"])):
-        if "refused" in run:
-            rows.append((f"{label}", "refused", "", "", ""))
+                       (f"realtime, {fifo}", rt.get("sched_fifo"))):
+        if run is None:
             continue
         latency, floor = run["latency_ms"], run["latency_floor_ms"]
-        ratio = (f"p99 {latency['p99'] / floor['p99']:.1f}x rtt p99"
-                 if latency["p99"] is not None else "")
+        ratio = run["latency_p99_over_floor_p99"]
         rows += [
             (f"{label}: rate, Hz", f"{run['achieved_rate_hz']:.1f}", "1000", "", ""),
+            (f"{label}: tick gap p99, ms", _ms(run["tick_gap_ms"]["p99"]), "", "",
+             f"{run['late_ticks']} gaps over 1.5 ms"),
+            (f"{label}: ticks caught up (schedule misses)", f"{run['catch_up_ticks']}",
+             f"{run['goal_catch_up_ticks']}", "", ""),
             (f"{label}: latency p50/p99/max, ms",
              f"{_ms(latency['p50'])}/{_ms(latency['p99'])}/{_ms(latency['max'])}",
              f"p99 <= {run['goal_latency_p99_ms']:g}",
-             f"rtt {_ms(floor['p50'])}/{_ms(floor['p99'])}", ratio),
-            (f"{label}: missed ticks", f"{run['missed_ticks']}", f"{run['goal_missed_ticks']}",
-             "", f"{run['catch_up_ticks']} caught up"),
+             f"rtt {_ms(floor['p50'])}/{_ms(floor['p99'])}",
+             f"p99 {ratio:.1f}x rtt p99" if ratio is not None else ""),
+            (f"{label}: stale-command ticks", f"{run['stale_command_ticks']}", "", "",
+             f"{run['stale_command_ticks'] / run['expected_samples']:.1%} of ticks"),
+            (f"{label}: samples lost, metrics/bag",
+             f"{run['metrics_lost_samples']}/{run['bag_lost_samples']}",
+             f"{run['goal_lost_samples']}/{run['goal_lost_samples']}", "",
+             f"bag {min(run['bag_samples'].values())} of {run['expected_samples']}"),
         ]
     widths = [max(len(row[i]) for row in rows) for i in range(len(rows[0]))]
     lines = ["  ".join(cell.ljust(width) for cell, width in zip(row, widths, strict=True))
              .rstrip() for row in rows]
+    if not document["sched_fifo_permitted"]:
+        lines.append(f"{fifo} is not permitted here: its runs were left out")
     m = document["machine"]
     lines.append(f"machine: {m['cpu']}, {m['cores']} cores, {m['system']}, Python "
                  f"{m['python']}, rclpy {m['rclpy']} on {m['rmw']}"
@@ -307,11 +417,11 @@ def table(document: dict) -> str:
     return "\n".join(lines)
 
 
-def main(quick: bool, out: Path | None) -> int:
+def main(quick: bool, out: Path | None, try_events_executor: bool = False) -> int:
     def say(line: str) -> None:
         print(f"bench: {line}", file=sys.stderr, flush=True)
 
-    document = run_bench(quick, say)
+    document = run_bench(quick, try_events_executor, say)
     print(table(document))
     if out is not None:
         out.parent.mkdir(parents=True, exist_ok=True)

@@ -134,6 +134,9 @@ def _parser() -> argparse.ArgumentParser:
     bench.add_argument("--quick", action="store_true",
                        help="fewer repeats and shorter graph runs (within a minute)")
     bench.add_argument("--out", type=Path, metavar="FILE", help="write the figures as JSON")
+    bench.add_argument("--try-events-executor", action="store_true",
+                       help="also time rclpy.experimental.EventsExecutor in the ping-pong (in "
+                            "a subprocess with a hard timeout: it has hung here)")
     return parser
 
 
@@ -366,7 +369,7 @@ def _bench(args) -> int:
     from .pingpong import PingPongError
 
     try:
-        return bench.main(args.quick, args.out)
+        return bench.main(args.quick, args.out, args.try_events_executor)
     except (GraphError, PingPongError, DomainError) as err:
         print(f"exo: error: {err}", file=sys.stderr)
         return 1

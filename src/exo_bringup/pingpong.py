@@ -1,23 +1,31 @@
-"""The graph floor of ``exo bench``: raw publish/subscribe ping-pong between two processes.
+"""The graph floors of ``exo bench``: raw publish/subscribe ping-pong between two processes.
 
-One lockstep sample is one round trip between two processes (the plant's
-/joint_states to the controller, its /joint_command back): two hops. A raw
-ping-pong of a /joint_states-sized message over the same transport, QoS and
-Fast DDS settings therefore bounds the lockstep rate at ``round trips/s`` samples
-per second, whatever the nodes do with the messages.
+A ping-pong of a /joint_states-sized message over the graph's transport, QoS and
+Fast DDS settings, whatever the nodes do with the messages: each round trip is
+:data:`HOPS_PER_ROUND_TRIP` hops (:mod:`exo_bringup.bench` turns that into the
+lockstep ceiling). How both ends serve their subscription (``loop``):
 
-Two variants: ``executor`` (rclpy's SingleThreadedExecutor in both processes,
-the way most rclpy code is written) and ``hot_path`` (both served by
-:class:`exo_common.ros.HotPath`, the wait loop the plant and the controller use).
+* ``executor``: rclpy's SingleThreadedExecutor, the way most rclpy code is written;
+* ``hot_path``: :class:`exo_common.ros.HotPath`, the wait loop the plant and the
+  controller use;
+* ``events_executor``: ``rclpy.experimental.EventsExecutor``, spun in the main
+  thread of each process. It is known to hang, so the bench runs it only when asked
+  and in a subprocess with a hard timeout (``--measure``).
+
 With a ``period`` the pings are not sent back to back but one per period from a
 HotPath timer, as the realtime plant sends its samples: the round-trip times
 are then the floor of the realtime state-to-command latency, wake-ups included.
+Each measurement also times the echo process from its start until both topics
+are matched (``connect_s``), the floor of the graph's start-up.
 
-``python -m exo_bringup.pingpong [--hot-path]`` is the echo process.
+``python -m exo_bringup.pingpong [--loop LOOP]`` is the echo process;
+``python -m exo_bringup.pingpong --measure SECONDS [--loop LOOP]`` measures and
+prints the figures as JSON.
 """
 from __future__ import annotations
 
 import argparse
+import json
 import math
 import os
 import subprocess
@@ -26,8 +34,11 @@ import tempfile
 import threading
 import time
 
+from exo_plant.timing import percentiles
+
 PING, PONG = "/exo_bench/ping", "/exo_bench/pong"
-HOPS_PER_ROUND_TRIP = 2
+HOPS_PER_ROUND_TRIP = 2  # the ping out, the pong back
+LOOPS = ("executor", "hot_path", "events_executor")
 CONNECT_TIMEOUT = 30.0
 
 
@@ -35,18 +46,7 @@ class PingPongError(RuntimeError):
     """The echo process did not start or never connected; one line."""
 
 
-def _percentiles_us(values: list[float]) -> dict[str, float | None]:
-    if not values:
-        return {"p50": None, "p99": None, "max": None}
-    ordered = sorted(values)
-
-    def at(q):
-        return ordered[min(len(ordered) - 1, int(math.ceil(q * len(ordered))) - 1)] * 1e6
-
-    return {"p50": at(0.50), "p99": at(0.99), "max": ordered[-1] * 1e6}
-
-
-def _echo_node(hot_path: bool):
+def _echo_node(loop: str):
     """A node that publishes every /exo_bench/ping message's bytes back on /exo_bench/pong."""
     from rclpy.node import Node
     from sensor_msgs.msg import JointState
@@ -55,7 +55,7 @@ def _echo_node(hot_path: bool):
 
     node = Node("exo_bench_echo")
     pong = hot_publisher(node, JointState, PONG, COMMAND_QOS)
-    if hot_path:
+    if loop == "hot_path":
         node.hot_path = HotPath(node)
         node.hot_path.subscribe(JointState, PING, pong.publish, STATE_QOS)
     else:
@@ -63,24 +63,56 @@ def _echo_node(hot_path: bool):
     return node
 
 
-def echo_main(argv=None) -> int:
+def _echo_with_events_executor(ros_args: list[str]) -> int:
+    """The echo node spun by EventsExecutor in the main thread, until SIGINT or SIGTERM
+    (rclpy's own handlers shut the context down, which wakes the executor)."""
+    import rclpy
+    from rclpy.executors import ExternalShutdownException
+    from rclpy.experimental import EventsExecutor
+
+    rclpy.init(args=ros_args)
+    try:
+        executor = EventsExecutor()
+        executor.add_node(_echo_node("events_executor"))
+        executor.spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        rclpy.try_shutdown()
+    return 0
+
+
+def main(argv=None) -> int:
     from exo_common.ros import run_node
 
-    parser = argparse.ArgumentParser(description="exo bench's ping-pong echo process")
-    parser.add_argument("--hot-path", action="store_true")
+    parser = argparse.ArgumentParser(description="exo bench's ping-pong: the echo process, "
+                                                 "or with --measure the measuring end")
+    parser.add_argument("--loop", choices=LOOPS, default="executor")
+    parser.add_argument("--measure", type=float, metavar="SECONDS",
+                        help="measure for SECONDS (starting an echo process) and print the "
+                             "figures as JSON")
     args, ros_args = parser.parse_known_args(argv)
-    return run_node(lambda: _echo_node(args.hot_path), ros_args)
+    if args.measure is not None:
+        try:
+            print(json.dumps(measure(args.measure, args.loop)))
+        except PingPongError as err:
+            print(f"error: {err}", file=sys.stderr)
+            return 1
+        return 0
+    if args.loop == "events_executor":
+        return _echo_with_events_executor(ros_args)
+    return run_node(lambda: _echo_node(args.loop), ros_args)
 
 
-def measure(seconds: float, hot_path: bool, warmup: float = 0.5,
+def measure(seconds: float, loop: str = "hot_path", warmup: float = 0.5,
             period: float | None = None, priority: int = 0) -> dict:
-    """Round trips per second and round-trip times over ``seconds`` after a warm-up;
-    with ``period`` (hot path only), one ping per period and how many came back late.
-    With ``priority``, both ends run under SCHED_FIFO, as ``exo run``'s plant and
-    controller do."""
+    """Round trips per second and round-trip times over ``seconds`` after a warm-up, and
+    the echo process's time to connect; with ``period`` (hot path only), one ping per
+    period and how many came back late. With ``priority``, both ends run under
+    SCHED_FIFO, as ``exo run``'s plant and controller do."""
     import rclpy
     from rclpy.context import Context
-    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
     from rclpy.signals import SignalHandlerOptions
     from sensor_msgs.msg import JointState
 
@@ -91,8 +123,10 @@ def measure(seconds: float, hot_path: bool, warmup: float = 0.5,
     from .domain import lease_domain
     from .orchestrator import environment, ros_environment
 
-    if period is not None and not hot_path:
-        raise ValueError("a paced ping-pong runs on the hot path: hot_path=True")
+    if loop not in LOOPS:
+        raise ValueError(f"loop: expected one of {LOOPS}, got {loop!r}")
+    if period is not None and loop != "hot_path":
+        raise ValueError("a paced ping-pong runs on the hot path: loop='hot_path'")
     payload = JointStateEncoder().encode(1, 2, (0.1, 0.2), (0.3, 0.4), (5.0, 6.0))
     echo_log = tempfile.TemporaryFile("w+")
     lease = lease_domain()
@@ -100,20 +134,26 @@ def measure(seconds: float, hot_path: bool, warmup: float = 0.5,
     child = None
     context = Context()
     node = None
+    executor = None
     try:
         with environment(ros_env), fifo_thread(priority):
-            command = [sys.executable, "-m", "exo_bringup.pingpong"]
             echo_env = dict(os.environ)
             echo_env.pop(RT_PRIORITY_ENV, None)
             if priority:
                 echo_env[RT_PRIORITY_ENV] = str(priority)
-            child = subprocess.Popen(command + (["--hot-path"] if hot_path else []),
-                                     env=echo_env, stdout=subprocess.DEVNULL,
-                                     stderr=echo_log)
+            launched = time.perf_counter()
+            child = subprocess.Popen([sys.executable, "-m", "exo_bringup.pingpong",
+                                      "--loop", loop], env=echo_env,
+                                     stdout=subprocess.DEVNULL, stderr=echo_log)
             rclpy.init(context=context, domain_id=lease.domain_id,
                        signal_handler_options=SignalHandlerOptions.NO)
             node = rclpy.create_node("exo_bench_ping", context=context)
-            executor = SingleThreadedExecutor(context=context)
+            if loop == "events_executor":
+                from rclpy.experimental import EventsExecutor
+
+                executor = EventsExecutor(context=context)
+            else:
+                executor = SingleThreadedExecutor(context=context)
             executor.add_node(node)
             ping = hot_publisher(node, JointState, PING, STATE_QOS)
             times: list[float] = []
@@ -148,15 +188,13 @@ def measure(seconds: float, hot_path: bool, warmup: float = 0.5,
                 paced_sent[sequence] = now
                 ping.publish(encoder.encode(sequence, 0, (0.1, 0.2), (0.3, 0.4), (5.0, 6.0)))
 
+            hot_path = HotPath(node) if loop == "hot_path" else None
             if period is not None:
-                loop = HotPath(node)
-                loop.subscribe(JointState, PONG, on_paced_pong, COMMAND_QOS)
-            elif hot_path:
-                loop = HotPath(node)
-                loop.subscribe(JointState, PONG, on_pong, COMMAND_QOS)
+                hot_path.subscribe(JointState, PONG, on_paced_pong, COMMAND_QOS)
+            elif hot_path is not None:
+                hot_path.subscribe(JointState, PONG, on_pong, COMMAND_QOS)
             else:
-                pong = node.create_subscription(JointState, PONG, on_pong, COMMAND_QOS,
-                                                raw=True)
+                node.create_subscription(JointState, PONG, on_pong, COMMAND_QOS, raw=True)
             deadline = time.monotonic() + CONNECT_TIMEOUT
             while ping.get_subscription_count() < 1 or node.count_publishers(PONG) < 1:
                 executor.spin_once(timeout_sec=0.05)
@@ -168,26 +206,31 @@ def measure(seconds: float, hot_path: bool, warmup: float = 0.5,
                 if time.monotonic() > deadline:
                     raise PingPongError(f"the echo process never connected within "
                                         f"{CONNECT_TIMEOUT:g} s")
+            connect_s = time.perf_counter() - launched
             time.sleep(0.5)  # both ends have matched both topics (discovery is not symmetric)
             begin = time.perf_counter()
             window["start"], window["end"] = begin + warmup, begin + warmup + seconds
             if period is not None:
-                loop.timer(period, on_period)
+                hot_path.timer(period, on_period)
             else:
                 sent[0] = time.perf_counter()
                 ping.publish(payload)
-            if hot_path:
+            if hot_path is not None:
                 stopper = threading.Timer(warmup + seconds + 5.0, context.try_shutdown)
                 stopper.start()
-                loop.spin()
+                hot_path.spin()
                 stopper.cancel()
             else:
-                while context.ok():
-                    executor.spin_once(timeout_sec=0.1)
-                    if time.perf_counter() > window["end"] + 5.0:
-                        break
-                del pong
+                try:
+                    while context.ok():
+                        executor.spin_once(timeout_sec=0.1)
+                        if time.perf_counter() > window["end"] + 5.0:
+                            break
+                except ExternalShutdownException:
+                    pass  # EventsExecutor's way of ending on the shutdown on_pong asked for
     finally:
+        if executor is not None:
+            executor.shutdown()
         if node is not None:
             node.destroy_node()
         context.try_shutdown()
@@ -202,19 +245,19 @@ def measure(seconds: float, hot_path: bool, warmup: float = 0.5,
         lease.release()
     if not times:
         raise PingPongError("no round trip completed")
-    figures = {"variant": "hot_path" if hot_path else "executor", "realtime_priority": priority,
-               "round_trips": len(times),
-               "rtt_us": _percentiles_us(times), "hops_per_round_trip": HOPS_PER_ROUND_TRIP}
+    figures = {"loop": loop, "realtime_priority": priority, "connect_s": connect_s,
+               "round_trips": len(times), "rtt_us": percentiles([t * 1e6 for t in times]),
+               "hops_per_round_trip": HOPS_PER_ROUND_TRIP}
     if period is None:  # back to back: the rate is what the transport allows
         figures["round_trips_per_s"] = len(times) / sum(times)
     else:
         sent_in_window = sum(1 for t in paced_sent.values()
                              if window["start"] <= t < window["end"])
-        figures.update(variant="paced", period_s=period, pings=sent_in_window,
+        figures.update(period_s=period, pings=sent_in_window,
                        lost=sent_in_window - len(times),
                        late=sum(1 for t in times if t > period))
     return figures
 
 
 if __name__ == "__main__":
-    raise SystemExit(echo_main())
+    raise SystemExit(main())

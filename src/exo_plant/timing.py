@@ -9,7 +9,8 @@ import math
 from array import array
 
 
-def _percentiles(values: list[float]) -> dict[str, float | None]:
+def percentiles(values: list[float]) -> dict[str, float | None]:
+    """p50, p99 and max of ``values`` (nearest rank; None for each when there are none)."""
     if not values:
         return {"p50": None, "p99": None, "max": None}
     ordered = sorted(values)
@@ -120,14 +121,14 @@ class TimingStats:
             "sample_clock_lag_s": lateness[-1] / 1e3 if lateness else None,
             "ticks": self.ticks,
             # between the ticks of consecutive samples (0 within a catch-up)
-            "tick_gap_ms": _percentiles(gaps),
+            "tick_gap_ms": percentiles(gaps),
             # wake-ups more than 1.5 periods after the one before
             "late_ticks": sum(1 for g in gaps if g > 1.5 * dt * 1e3),
             # time from a sample's due time to its tick
-            "tick_lateness_ms": _percentiles(lateness),
+            "tick_lateness_ms": percentiles(lateness),
             # samples integrated more than a period after their due time, in a catch-up
             "catch_up_ticks": sum(1 for x in lateness if x > dt * 1e3),
-            "latency_ms": _percentiles(latency),
+            "latency_ms": percentiles(latency),
             "commands": self.commands,
             "commands_missed_tick": self.late_commands,
             "samples_without_command": sum(

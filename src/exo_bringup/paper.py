@@ -163,14 +163,19 @@ def check_chattering(results, scenarios: ScenarioSet = PAPER):
     return finding, ". ".join(parts)
 
 
+def _decay(seconds: float) -> str:
+    return (f"{_g(seconds)} s" if math.isfinite(seconds)
+            else f"not halved within {RESPONSE_WINDOW:g} s")
+
+
 def check_rejection(results, scenarios: ScenarioSet = PAPER):
     parts, holds = [], True
     for scenario in scenarios.disturbed:
         pd = results[scenario]["pd_adrc"].disturbance
         sm = results[scenario]["sm_adrc"].disturbance
         holds = holds and sm.half_decay < pd.half_decay
-        parts.append(f"{scenario} {pd.joint}: PD {_g(pd.half_decay)} s (peak {pd.peak:.3g} rad), "
-                     f"SM {_g(sm.half_decay)} s (peak {sm.peak:.3g} rad)")
+        parts.append(f"{scenario} {pd.joint}: PD {_decay(pd.half_decay)} (peak {pd.peak:.3g} "
+                     f"rad), SM {_decay(sm.half_decay)} (peak {sm.peak:.3g} rad)")
     return _finding(holds), (
         "half-decay time of the disturbance's effect on the error (disturbed minus nominal "
         f"run, first {RESPONSE_WINDOW:g} s after the onset) — " + "; ".join(parts))

@@ -19,13 +19,13 @@ import threading
 import time
 from pathlib import Path
 
+from exo_bringup.bench import PER_SAMPLE_TOPICS
 from exo_bringup.cli import parse_rt_priority
 from exo_bringup.orchestrator import RunRequest, run_graph
 from exo_bringup.scenario import load_scenario
 
 NODES = ("exo_plant", "exo_trajectory", "exo_controller", "exo_metrics")
 ORCHESTRATOR = "orchestrator (this process, with the recorder)"
-PER_SAMPLE_TOPICS = ("/joint_states", "/joint_command", "/exo/eso")
 MAX_RSS_GROWTH = 0.05      # of the RSS after warm-up, in any process
 RATE_TOLERANCE = 0.001     # of the target rate, over the last tenth of the run
 # Without drift the last sample is behind its due time by one wake-up's lateness (0.1-0.3

@@ -1,10 +1,12 @@
 """The JointState codec against rclpy's own serialisation."""
 import math
+import struct
 
 import pytest
 from rclpy.serialization import deserialize_message, serialize_message
 from sensor_msgs.msg import JointState
 
+from exo_bringup.recorder import stamp_ns
 from exo_common.cdr import CdrError, JointStateEncoder, decode_joint_state
 
 
@@ -50,3 +52,12 @@ def test_decoding_reads_what_rclpy_writes():
 def test_malformed_bytes_raise_cdr_error(data):
     with pytest.raises(CdrError):
         decode_joint_state(data)
+
+
+@pytest.mark.parametrize("sec, nanosec, expected", [
+    (2, 5, 2_000_000_005), (-1, 0, None), (0, 1_000_000_000, None)])
+def test_the_recorder_takes_a_log_time_only_from_a_valid_stamp(sec, nanosec, expected):
+    data = JointStateEncoder().encode(0, 0, effort=(1.0, 2.0))
+    data = data[:4] + struct.pack("<iI", sec, nanosec) + data[12:]
+    assert stamp_ns(data) == expected
+    assert stamp_ns(b"\x00\x01\x00\x00junk") is None  # too short to hold a stamp

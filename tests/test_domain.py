@@ -36,6 +36,6 @@ def test_a_lock_directory_that_cannot_be_used_is_a_one_line_error(tmp_path, monk
     blocker = tmp_path / "not_a_directory"
     blocker.write_text("")
     monkeypatch.setattr(domain, "LOCK_DIR", blocker / "locks")
-    with pytest.raises(DomainError,
-                       match=r"cannot lock ROS domain \d+ .*Not a directory.*ROS_DOMAIN_ID"):
+    with pytest.raises(DomainError, match="cannot use the domain lock directory .*locks: "
+                                          "Not a directory"):
         lease_domain({})

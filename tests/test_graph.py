@@ -11,6 +11,7 @@ import yaml
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 
+from exo_bringup.analysis import read_series
 from exo_bringup.bag import bag_metrics
 from exo_bringup.offline import Switch, run_offline
 from exo_bringup.orchestrator import DEFAULT_RT_PRIORITY, RunRequest, run_graph
@@ -118,6 +119,14 @@ def test_switches_on_one_sample_are_each_reported_and_the_last_one_wins(tmp_path
     for ours, theirs in zip(document["switches"], offline.switches, strict=True):
         assert ours["torque_step"] == pytest.approx(theirs["torque_step"], rel=1e-9)
     _close(document["joints"], offline.joints)
+
+
+def test_in_realtime_switches_on_one_sample_are_each_reported_in_turn(tmp_path):
+    switches = (Switch(1.0, "sm_adrc"), Switch(1.0, "pd_adrc"), Switch(1.5, "sm_adrc"))
+    request = RunRequest(load_scenario("paper_nominal"), "pd_adrc", mode="realtime",
+                         duration=2.0, switches=switches, out=tmp_path)
+    first, second, third = run_graph(request)["switches"]
+    assert 1.0 <= first["time"] <= second["time"] < 1.5 <= third["time"] <= 1.7
 
 
 def test_an_invalid_switch_is_refused_and_the_running_law_continues(tmp_path):
@@ -391,6 +400,7 @@ def test_bad_messages_published_into_a_running_graph_are_refused_counted_and_nev
     _close(document["joints"], offline.joints)
     # the bag recorded them too; exo bag-metrics refuses them as the metrics node did
     assert document["bag_unstamped_messages"] == {"/joint_states": 1, "/joint_command": 1}
+    assert len(read_series(tmp_path / "bag").t) == 20000  # exo plot reads past them too
     recorded = bag_metrics(tmp_path / "bag")
     assert recorded["joints"] == document["joints"]
     live = dict(document["refused_messages"]["exo_metrics"])

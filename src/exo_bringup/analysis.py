@@ -19,13 +19,13 @@ import numpy as np
 from rosbags.rosbag2 import Reader
 from rosbags.typesys import Stores, get_typestore
 
-from exo_common.cdr import decode_joint_state
+from exo_common.guard import MessageGuard
 from exo_common.stamps import dt_to_ns, sample_index
 from exo_controller.adrc import ControllerConfig
 from exo_plant.model import ExoskeletonModel
 from exo_plant.simulator import Disturbance, PlantConfig
 
-from .bag import BagError, custom_data
+from .bag import BagError, custom_data, reading
 
 STARTUP_WINDOW = 0.5  # s from the start: the start-up transient the paper speaks of
 
@@ -86,9 +86,12 @@ class RunSeries:
 
 
 def read_series(path: Path) -> RunSeries:
-    """The run recorded in bag ``path`` (see module docstring)."""
-    if not (path / "metadata.yaml").is_file():
-        raise BagError(f"{path}: not a rosbag2 bag (no metadata.yaml)")
+    """The run recorded in bag ``path`` (see module docstring); BagError if unreadable."""
+    with reading(path):
+        return _read_series(path)
+
+
+def _read_series(path: Path) -> RunSeries:
     custom = custom_data(path)
     if "exo.parameters" not in custom:
         raise BagError(f"{path}: not recorded by exo run --bag (no exo.parameters)")
@@ -96,12 +99,18 @@ def read_series(path: Path) -> RunSeries:
     dt_ns = dt_to_ns(dt)
     typestore = get_typestore(Stores.ROS2_JAZZY)
     states, commands, observers, reference = {}, {}, {}, {}
+    # what the nodes refuse is left out here too (a bag keeps what a faulty node published)
+    guards = {"/joint_states": MessageGuard(dt_ns, need_position=True, need_effort=True),
+              "/joint_command": MessageGuard(dt_ns, need_position=False, need_effort=True),
+              "/exo/eso": MessageGuard(dt_ns, need_position=True, need_effort=True)}
     with Reader(path) as reader:
         for connection, _, data in reader.messages():
             topic = connection.topic
-            if topic in ("/joint_states", "/joint_command", "/exo/eso"):
-                sec, nanosec, _names, position, velocity, effort = decode_joint_state(data)
-                k = sample_index(sec, nanosec, dt_ns)
+            if topic in guards:
+                sample = guards[topic].read(data)
+                if sample is None:
+                    continue
+                k, position, velocity, effort = sample
                 if topic == "/joint_states":
                     states.setdefault(k, (position, velocity, effort))
                 elif topic == "/joint_command":

@@ -6,6 +6,7 @@ metrics node uses, so the numbers equal the live ones for the same samples.
 """
 from __future__ import annotations
 
+import contextlib
 from pathlib import Path
 
 import yaml
@@ -42,16 +43,23 @@ def _dt_ns(path: Path, reader: Reader, typestore) -> int:
     raise BagError("cannot tell the sample period: no exo.dt and no /exo/reference")
 
 
-def bag_metrics(path: Path) -> dict:
-    """{"samples", "first_sample", "lost_samples", "dt", "joints": {...}} from a bag."""
+@contextlib.contextmanager
+def reading(path: Path):
+    """Whatever a damaged or foreign bag makes a reader raise becomes one BagError line."""
     if not (path / "metadata.yaml").is_file():
         raise BagError(f"{path}: not a rosbag2 bag (no metadata.yaml)")
     try:
-        return _bag_metrics(path)
+        yield
+    except BagError:
+        raise
     except (ReaderError, CdrError, yaml.YAMLError, KeyError, IndexError, ValueError) as err:
-        if isinstance(err, BagError):
-            raise
         raise BagError(f"{path}: cannot read the bag: {err}") from None
+
+
+def bag_metrics(path: Path) -> dict:
+    """{"samples", "first_sample", "lost_samples", "dt", "joints": {...}} from a bag."""
+    with reading(path):
+        return _bag_metrics(path)
 
 
 def _bag_metrics(path: Path) -> dict:

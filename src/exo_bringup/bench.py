@@ -15,9 +15,11 @@
   the paced ping-pong, its floor), stale-command ticks, samples lost by the
   metrics node and the bag.
 
-Where SCHED_FIFO is permitted, the ping-pong, the lockstep and the realtime runs
-are each measured under normal scheduling and under SCHED_FIFO, and every figure
-is paired with the floor measured under its own scheduling. The document
+Where SCHED_FIFO is permitted, the HotPath ping-pongs (free-running and paced),
+the lockstep and the realtime runs are each measured under normal scheduling and
+under SCHED_FIFO (the executor ping-pong, a reference, under normal scheduling
+only), and every figure is paired with the floor measured under its own
+scheduling. The document
 (``--out FILE``) is JSON with the layout :data:`SCHEMA`; the table goes to stdout
 and one progress line per measurement to stderr.
 """

@@ -281,6 +281,7 @@ def _bag_metrics(args) -> int:
 
 def _paper(args) -> int:
     from . import paper
+    from .domain import DomainError
     from .orchestrator import GraphError
 
     if args.from_bags and args.study:
@@ -322,7 +323,7 @@ def _paper(args) -> int:
                 else paper.run_all(out, args.duration, progress))
     except FileNotFoundError as err:
         raise UsageError(str(err)) from None
-    except (GraphError, paper.IncompleteBag) as err:
+    except (GraphError, DomainError, paper.IncompleteBag) as err:
         print(f"exo: error: {err}", file=sys.stderr)
         return 1
     results, series = paper.summarise(bags)

@@ -34,13 +34,18 @@ class DomainLease:
 
 def _try_lock(domain: int):
     """The lock file's handle if this process now holds ``domain``, else None."""
-    path = LOCK_DIR / f"{domain}.lock"
     try:
         LOCK_DIR.mkdir(exist_ok=True)
-        handle = open(path, "a")  # "a": never truncates a file another user locks
-    except OSError as err:  # e.g. the directory or the file belongs to another user
-        raise DomainError(f"cannot lock ROS domain {domain} ({path}: {err.strerror}); set "
-                          "ROS_DOMAIN_ID to a domain of your own") from None
+    except OSError as err:
+        raise DomainError(f"cannot use the domain lock directory {LOCK_DIR}: "
+                          f"{err.strerror}") from None
+    if not os.access(LOCK_DIR, os.W_OK):
+        raise DomainError(f"cannot use the domain lock directory {LOCK_DIR}: not writable "
+                          "(another user's?); point TMPDIR elsewhere")
+    try:
+        handle = open(LOCK_DIR / f"{domain}.lock", "a")  # "a": never truncates
+    except PermissionError:
+        return None  # another user's lock file: their run holds or held the domain
     try:
         fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
     except BlockingIOError:

@@ -543,11 +543,16 @@ class _GraphRun:
                         and summary["waiting_for_reference"] == 0):
                     break
         applied = list(self.switch_reports)
-        for group in groups:
-            accepted = [entry for entry in group if entry["accepted"]]
+        # In lockstep the plant holds while a sample's switches are set: the controller
+        # applies the last and reports once, and each entry gets that report, as offline
+        # logs them. In realtime the plant goes on, and each switch is applied and
+        # reported on its own.
+        batches = groups if lockstep else [[entry] for group in groups for entry in group]
+        for batch in batches:
+            accepted = [entry for entry in batch if entry["accepted"]]
             if accepted and applied:
-                report = applied.pop(0)  # the last one set wins; each gets its time and step,
-                for entry in accepted:   # as offline logs them
+                report = applied.pop(0)
+                for entry in accepted:
                     entry.update(time=report["time"], torque_step=report["torque_step"])
         return finished or time.perf_counter(), summary, [e for g in groups for e in g]
 

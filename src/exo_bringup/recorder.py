@@ -39,10 +39,13 @@ _STAMP = struct.Struct("<iI")  # after the 4-byte CDR encapsulation header (litt
 
 def stamp_ns(data: bytes) -> int | None:
     """The leading builtin_interfaces/Time of a CDR message, in nanoseconds; None when
-    the bytes are too short or not little-endian CDR."""
+    the bytes are too short, not little-endian CDR, or hold no valid time at or after
+    zero (a bag's log time cannot be negative)."""
     if len(data) < 4 + _STAMP.size or data[1] != 1:
         return None
     sec, nanosec = _STAMP.unpack_from(data, 4)
+    if sec < 0 or nanosec >= 1_000_000_000:
+        return None
     return sec * 1_000_000_000 + nanosec
 
 

@@ -152,6 +152,27 @@ def _load(args):
     return load_scenario(args.scenario, overrides)
 
 
+def _print_events(document: dict) -> None:
+    """What a run's metrics.json records beside its indices, offline and graph alike."""
+    for violation in document["reference_limit_violations"]:
+        print(f"warning: reference leaves a limit: {violation}")
+    for entry in document["switches"]:
+        if not entry["accepted"]:
+            print(f"switch to {entry['to']} refused: {entry['reason']}")
+        elif "torque_step" in entry:
+            step = entry["torque_step"]
+            print(f"switch at t = {entry['time']:.3f} s to {entry['to']}: torque step "
+                  f"hip {step['hip']:+.3f} N m, knee {step['knee']:+.3f} N m")
+    if document["safety_fault"]:
+        fault = document["safety_fault"]
+        print(f"SAFETY FAULT at t = {fault['time']:.3f} s: {fault['reason']}; zero torque "
+              "from then on")
+    saturated = document["saturated_ticks"]
+    if saturated["hip"] or saturated["knee"]:
+        print(f"torque limit reached on {saturated['hip']} hip and {saturated['knee']} knee "
+              "samples")
+
+
 def _offline(args) -> int:
     scenario = _load(args)
     try:
@@ -165,22 +186,11 @@ def _offline(args) -> int:
     if sys.stderr.isatty():
         print(file=sys.stderr)
     out = args.out or Path("results") / "offline" / f"{scenario.name}_{result.controller}"
-    path = write_metrics_json(out, result.as_json("offline"))
+    document = result.as_json("offline")
+    path = write_metrics_json(out, document)
     print(f"{scenario.name}  {result.controller}  offline  {result.duration:.3f} s  "
           f"{result.samples} samples  ({result.wall_time:.3f} s wall)")
-    for violation in result.limit_violations:
-        print(f"warning: reference leaves a limit: {violation.describe()}")
-    for entry in result.switches:
-        step = entry["torque_step"]
-        print(f"switch at t = {entry['time']:.3f} s to {entry['to']}: torque step "
-              f"hip {step['hip']:+.3f} N m, knee {step['knee']:+.3f} N m")
-    if result.safety_fault:
-        fault = result.safety_fault
-        print(f"SAFETY FAULT at t = {fault['time']:.3f} s: {fault['reason']}; zero torque "
-              "from then on")
-    if any(result.saturated_ticks):
-        hip, knee = result.saturated_ticks
-        print(f"torque limit reached on {hip} hip and {knee} knee samples")
+    _print_events(document)
     print(metrics_table(result.joints))
     print(f"wrote {path}")
     return 0
@@ -225,15 +235,7 @@ def _run(args) -> int:
           f"{document['samples']} samples  (start-up {timing['startup_s']:.2f} s, "
           f"{timing['real_time_factor']:.2f}x real time, ROS_DOMAIN_ID "
           f"{document['ros_domain_id']})")
-    for violation in document["reference_limit_violations"]:
-        print(f"warning: reference leaves a limit: {violation}")
-    for entry in document["switches"]:
-        if not entry["accepted"]:
-            print(f"switch to {entry['to']} refused: {entry['reason']}")
-        elif "torque_step" in entry:
-            step = entry["torque_step"]
-            print(f"switch at t = {entry['time']:.3f} s to {entry['to']}: torque step "
-                  f"hip {step['hip']:+.3f} N m, knee {step['knee']:+.3f} N m")
+    _print_events(document)
     if args.mode == "realtime":
         latency, gap = timing["latency_ms"], timing["tick_gap_ms"]
         print(f"realtime: {timing['achieved_rate_hz']:.1f} Hz, tick gap p99 {gap['p99']:.3f} ms,"
@@ -244,14 +246,6 @@ def _run(args) -> int:
     print(f"scheduling: SCHED_FIFO {priority} for exo_plant and exo_controller" if priority
           else "scheduling: normal (SCHED_FIFO not asked for or not permitted: "
                "--rt-priority needs root, CAP_SYS_NICE or RLIMIT_RTPRIO)")
-    if document["safety_fault"]:
-        fault = document["safety_fault"]
-        print(f"SAFETY FAULT at t = {fault['time']:.3f} s: {fault['reason']}; zero torque "
-              "from then on")
-    saturated = document["saturated_ticks"]
-    if saturated["hip"] or saturated["knee"]:
-        print(f"torque limit reached on {saturated['hip']} hip and {saturated['knee']} knee "
-              "samples")
     if document["lost_samples"] or document["rejected_samples"]:
         print(f"warning: exo_metrics lost {document['lost_samples']} and refused "
               f"{document['rejected_samples']} samples")

@@ -52,6 +52,19 @@ def test_lockstep_run_equals_the_offline_engine(scenario, law, tmp_path, recorde
     _close(document["joints"], offline.joints)
 
 
+def test_a_run_whose_torque_limits_bind_counts_them_as_offline_does(tmp_path):
+    """clinical_stride: 60 / 30 N m actuators, which SM-ADRC saturates."""
+    request = RunRequest(load_scenario("clinical_stride"), "sm_adrc", duration=3.0,
+                         out=tmp_path)
+    document = run_graph(request)
+    offline = run_offline(load_scenario("clinical_stride"), "sm_adrc", duration=3.0)
+    assert min(offline.saturated_ticks) > 0
+    assert document["saturated_ticks"] == dict(zip(("hip", "knee"), offline.saturated_ticks,
+                                                   strict=True))
+    assert document["safety_fault"] is offline.safety_fault is None
+    _close(document["joints"], offline.joints)
+
+
 def test_the_bag_holds_8000_joint_states_1_ms_apart(recorded):
     _, bag = recorded
     (path,) = bag.glob("*.mcap")

@@ -65,6 +65,18 @@ def test_a_run_whose_torque_limits_bind_counts_them_as_offline_does(tmp_path):
     _close(document["joints"], offline.joints)
 
 
+def test_a_safety_fault_in_the_graph_latches_where_offline_does(tmp_path):
+    """clinical_stride enforces the limits; an 80 N m push on the knee makes it leave them."""
+    pushed = {"exo_plant": {"disturbance.type": "step_torque", "disturbance.joint": "knee",
+                            "disturbance.start_time": 1.0, "disturbance.magnitude": -80.0}}
+    scenario = load_scenario("clinical_stride", pushed)
+    document = run_graph(RunRequest(scenario, "pd_adrc", duration=3.0, out=tmp_path))
+    offline = run_offline(scenario, "pd_adrc", duration=3.0)
+    assert offline.safety_fault is not None
+    assert document["safety_fault"] == offline.safety_fault
+    _close(document["joints"], offline.joints)
+
+
 def test_the_bag_holds_8000_joint_states_1_ms_apart(recorded):
     _, bag = recorded
     (path,) = bag.glob("*.mcap")

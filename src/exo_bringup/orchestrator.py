@@ -92,19 +92,21 @@ def _run_parameters(request: RunRequest, duration: float) -> dict:
     sim_time = request.mode == "lockstep"
     groups = by_sample(request.switches, request.scenario.plant.dt)
     first_switch = groups[0][0] * request.scenario.plant.dt if groups else -1.0
-    return {
+    run = {
         # the plant holds at the first switch (lockstep) so that it lands on its sample
-        "exo_plant": {"ros__parameters": {"mode": request.mode, "duration": duration,
-                                          "lockstep.hold_at": first_switch if sim_time else -1.0,
-                                          "use_sim_time": False}},
-        "exo_trajectory": {"ros__parameters": {"duration": duration,
-                                               "use_sim_time": sim_time}},
+        "exo_plant": {"mode": request.mode, "duration": duration,
+                      "lockstep.hold_at": first_switch if sim_time else -1.0,
+                      "use_sim_time": False},
+        "exo_trajectory": {"duration": duration, "use_sim_time": sim_time},
         # a bag is the whole record of a run: it includes the observer's state
-        "exo_controller": {"ros__parameters": {"controller_type": request.controller,
-                                               "publish_observer": request.bag is not None,
-                                               "use_sim_time": sim_time}},
-        "exo_metrics": {"ros__parameters": {"use_sim_time": sim_time}},
+        "exo_controller": {"controller_type": request.controller,
+                           "publish_observer": request.bag is not None,
+                           "use_sim_time": sim_time},
+        "exo_metrics": {"use_sim_time": sim_time},
     }
+    # the scenario's own overrides first (they were validated with it), then the run's
+    return {node: {"ros__parameters": dict(request.scenario.overrides.get(node, {}), **values)}
+            for node, values in run.items()}
 
 
 @contextlib.contextmanager

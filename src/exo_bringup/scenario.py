@@ -167,6 +167,9 @@ class Scenario:
     trajectory: TrajectoryConfig
     controller: ControllerConfig
     metrics: dict[str, object]
+    # node -> {name: value} given to load_scenario on top of the files: a graph run
+    # passes them to the nodes in its generated parameter file
+    overrides: dict[str, dict[str, object]]
 
 
 def load_scenario(name: str, overrides: dict[str, dict[str, object]] | None = None,
@@ -223,7 +226,8 @@ def load_scenario(name: str, overrides: dict[str, dict[str, object]] | None = No
                                 f"({plant.dt!r}), got {resolved[node]['dt']!r}")
     _check_across_nodes(resolved, origin, files[-1])
     return Scenario(name, tuple(files), resolved, plant, trajectory, controller,
-                    resolved["exo_metrics"])
+                    resolved["exo_metrics"],
+                    {node: dict(params) for node, params in (overrides or {}).items()})
 
 
 def _check_across_nodes(resolved: dict, origin: dict, last: Path) -> None:

@@ -250,6 +250,20 @@ def _bag_joint_states(bag, topic="/joint_states"):
                 for _, _, _, msg in reader.iter_decoded_messages(topics=[topic])]
 
 
+def test_a_graph_that_never_connects_ends_with_the_missing_endpoint_and_no_process_left(
+        tmp_path, monkeypatch):
+    from exo_bringup import orchestrator
+
+    hung = tuple((name, "tests.idle_node" if name == "exo_metrics" else module)
+                 for name, module in orchestrator.NODE_MODULES)
+    monkeypatch.setattr(orchestrator, "NODE_MODULES", hung)
+    monkeypatch.setattr(orchestrator, "CONNECT_TIMEOUT", 5.0)
+    with pytest.raises(orchestrator.GraphError,
+                       match="graph never connected within 5 s: exo_metrics does not"):
+        run_graph(RunRequest(load_scenario("paper_nominal"), "pd_adrc", out=tmp_path))
+    assert _children_of(tmp_path) == []
+
+
 def test_a_killed_node_ends_the_run_with_a_one_line_reason_and_no_process_left(tmp_path):
     process = _start_exo_run(tmp_path, "--bag", str(tmp_path / "bag"))
     _kill_controller(process, tmp_path)

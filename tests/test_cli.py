@@ -38,6 +38,21 @@ def _assert_one_line_error(result, *fragments):
         assert fragment in lines[0], lines[0]
 
 
+def _scenario(config, name, text):
+    """Write scenario ``name`` (it applies on top of the defaults, as every scenario)."""
+    path = config / "scenarios" / f"{name}.yaml"
+    path.write_text(text)
+    return path
+
+
+def _assert_refused(config, text, *fragments):
+    """A scenario file holding ``text`` makes exo offline exit 2 with one line naming the
+    file and ``fragments``."""
+    path = _scenario(config, "refused", text)
+    _assert_one_line_error(_exo("offline", "--scenario", "refused", config=config), str(path),
+                           *fragments)
+
+
 def test_unknown_scenario_exits_2_with_one_line():
     _assert_one_line_error(_exo("offline", "--scenario", "moonwalk"), "moonwalk",
                            "paper_nominal")
@@ -51,19 +66,13 @@ def test_malformed_yaml_names_the_file_and_line(config):
 
 
 def test_out_of_range_value_names_the_file_and_key(config):
-    path = config / "scenarios" / "paper_nominal.yaml"
-    path.write_text(path.read_text() + "exo_controller:\n  ros__parameters:\n"
-                    "    pd: {kp: [600.0, -1.0]}\n")
-    _assert_one_line_error(_exo("offline", "--scenario", "paper_nominal", config=config),
-                           str(path), "exo_controller.pd.kp", "> 0")
+    _assert_refused(config, "exo_controller:\n  ros__parameters:\n    pd: {kp: [600.0, -1.0]}\n",
+                    "exo_controller.pd.kp", "> 0")
 
 
 def test_unknown_key_names_the_file_and_key(config):
-    path = config / "scenarios" / "paper_nominal.yaml"
-    path.write_text(path.read_text() + "exo_controller:\n  ros__parameters:\n"
-                    "    pd: {kpp: [600.0, 600.0]}\n")
-    _assert_one_line_error(_exo("offline", "--scenario", "paper_nominal", config=config),
-                           str(path), "exo_controller.pd.kpp")
+    _assert_refused(config, "exo_controller:\n  ros__parameters:\n    pd: {kpp: [600.0, 1.0]}\n",
+                    "exo_controller.pd.kpp")
 
 
 def test_integer_for_a_double_is_refused_as_ros_2_would(config):
@@ -75,10 +84,7 @@ def test_integer_for_a_double_is_refused_as_ros_2_would(config):
 
 
 def test_unknown_node_is_refused(config):
-    path = config / "scenarios" / "paper_nominal.yaml"
-    path.write_text(path.read_text() + "exo_planet:\n  ros__parameters: {}\n")
-    _assert_one_line_error(_exo("offline", "--scenario", "paper_nominal", config=config),
-                           str(path), "exo_planet")
+    _assert_refused(config, "exo_planet:\n  ros__parameters: {}\n", "exo_planet")
 
 
 def test_scenarios_lists_each_with_its_description():
@@ -121,18 +127,14 @@ def test_a_key_given_twice_is_refused(config):
 
 
 def test_a_lookahead_shorter_than_the_clock_period_is_refused(config):
-    path = config / "scenarios" / "short.yaml"
-    path.write_text("exo_trajectory:\n  ros__parameters: {lookahead: 0.01}\n")
-    _assert_one_line_error(_exo("offline", "--scenario", "short", config=config),
-                           str(path), "exo_trajectory.lookahead", "clock_period")
+    _assert_refused(config, "exo_trajectory:\n  ros__parameters: {lookahead: 0.01}\n",
+                    "exo_trajectory.lookahead", "clock_period")
 
 
 def test_an_unstable_euler_observer_is_refused(config):
-    path = config / "scenarios" / "paper_nominal.yaml"
-    path.write_text(path.read_text() + "exo_controller:\n  ros__parameters:\n"
-                    "    eso: {discretization: euler, bandwidth: [3000.0, 98.0]}\n")
-    _assert_one_line_error(_exo("offline", "--scenario", "paper_nominal", config=config),
-                           "exo_controller.eso.bandwidth", "w0 * dt < 1")
+    _assert_refused(config, "exo_controller:\n  ros__parameters:\n"
+                    "    eso: {discretization: euler, bandwidth: [3000.0, 98.0]}\n",
+                    "exo_controller.eso.bandwidth", "w0 * dt < 1")
 
 
 @pytest.mark.parametrize("duration", ["inf", "nan", "0", "5000"])
@@ -166,19 +168,14 @@ def test_an_invalid_rt_priority_is_refused_in_one_line(value):
 
 
 def test_a_stride_blend_longer_than_its_period_is_refused_at_load(config):
-    path = config / "scenarios" / "bad_stride.yaml"
-    path.write_text("exo_trajectory:\n  ros__parameters:\n    profile: cga_stride\n"
-                    "    stride: {period: 1.0, blend: 2.0}\n")
-    _assert_one_line_error(_exo("offline", "--scenario", "bad_stride", config=config),
-                           str(path), "exo_trajectory.stride.blend")
+    _assert_refused(config, "exo_trajectory:\n  ros__parameters:\n    profile: cga_stride\n"
+                    "    stride: {period: 1.0, blend: 2.0}\n", "exo_trajectory.stride.blend")
 
 
 def test_controller_limits_in_the_wrong_order_are_refused_at_load(config):
-    path = config / "scenarios" / "paper_nominal.yaml"
-    path.write_text(path.read_text() + "exo_controller:\n  ros__parameters:\n"
-                    "    limits: {position_min: [1.0, -1.0], position_max: [0.5, 0.0]}\n")
-    _assert_one_line_error(_exo("offline", "--scenario", "paper_nominal", config=config),
-                           str(path), "exo_controller.limits.position_min")
+    _assert_refused(config, "exo_controller:\n  ros__parameters:\n"
+                    "    limits: {position_min: [1.0, -1.0], position_max: [0.5, 0.0]}\n",
+                    "exo_controller.limits.position_min")
 
 
 @pytest.mark.parametrize("module, parameters, fragment", [
@@ -205,16 +202,14 @@ def test_a_node_started_alone_refuses_bad_parameters_in_one_line(tmp_path, modul
 
 
 def test_a_negative_payload_mass_is_refused(config):
-    path = config / "scenarios" / "negative_payload.yaml"
-    path.write_text("exo_plant:\n  ros__parameters:\n"
-                    "    disturbance: {type: payload, magnitude: -50.0}\n")
-    _assert_one_line_error(_exo("offline", "--scenario", "negative_payload", config=config),
-                           str(path), "exo_plant.disturbance.magnitude", ">= 0")
+    _assert_refused(config, "exo_plant:\n  ros__parameters:\n"
+                    "    disturbance: {type: payload, magnitude: -50.0}\n",
+                    "exo_plant.disturbance.magnitude", ">= 0")
 
 
 def test_exponent_numbers_are_doubles_as_ros_2_reads_them(config):
-    path = config / "scenarios" / "exponents.yaml"
-    path.write_text("exo_controller:\n  ros__parameters:\n    pd: {kp: [6e2, 6.0E2]}\n")
+    _scenario(config, "exponents",
+              "exo_controller:\n  ros__parameters:\n    pd: {kp: [6e2, 6.0E2]}\n")
     assert load_scenario("exponents", directory=config).controller.gains.kp == (600.0, 600.0)
 
 
@@ -222,16 +217,13 @@ def test_exponent_numbers_are_doubles_as_ros_2_reads_them(config):
                                               ("exo_plant", "mode", "realtime"),
                                               ("exo_controller", "publish_observer", "true")])
 def test_a_parameter_set_by_exo_run_is_refused_in_a_scenario_file(config, node, key, value):
-    path = config / "scenarios" / "run_owned.yaml"
-    path.write_text(f"{node}:\n  ros__parameters:\n    {key}: {value}\n")
-    _assert_one_line_error(_exo("offline", "--scenario", "run_owned", config=config),
-                           str(path), f"{node}.{key}", "set for each run by")
+    _assert_refused(config, f"{node}:\n  ros__parameters:\n    {key}: {value}\n",
+                    f"{node}.{key}", "set for each run by")
 
 
 def test_a_diverging_closed_loop_exits_1_and_says_so(config):
-    path = config / "scenarios" / "diverging.yaml"
-    path.write_text("exo_controller:\n  ros__parameters:\n"
-                    "    b0: [0.000001, 0.000001]\n    torque_limit: [1.0e9, 1.0e9]\n")
+    _scenario(config, "diverging", "exo_controller:\n  ros__parameters:\n"
+              "    b0: [0.000001, 0.000001]\n    torque_limit: [1.0e9, 1.0e9]\n")
     result = _exo("offline", "--scenario", "diverging", config=config)
     assert result.returncode == 1
     assert result.stderr.strip().splitlines() == [result.stderr.strip()]
@@ -239,7 +231,4 @@ def test_a_diverging_closed_loop_exits_1_and_says_so(config):
 
 
 def test_a_period_too_short_to_stamp_is_refused(config):
-    path = config / "scenarios" / "tiny_dt.yaml"
-    path.write_text("/**:\n  ros__parameters:\n    dt: 1.0e-10\n")
-    _assert_one_line_error(_exo("offline", "--scenario", "tiny_dt", config=config),
-                           str(path), ".dt", "1e-05")
+    _assert_refused(config, "/**:\n  ros__parameters:\n    dt: 1.0e-10\n", ".dt", "1e-05")

@@ -19,9 +19,9 @@ import threading
 import time
 from pathlib import Path
 
-from exo_bringup.bench import PER_SAMPLE_TOPICS
 from exo_bringup.cli import parse_rt_priority
 from exo_bringup.orchestrator import RunRequest, run_graph
+from exo_bringup.recorder import PER_SAMPLE_TOPICS
 from exo_bringup.scenario import load_scenario
 
 NODES = ("exo_plant", "exo_trajectory", "exo_controller", "exo_metrics")

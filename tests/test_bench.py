@@ -10,7 +10,7 @@ import pytest
 from exo_bringup import bench
 from exo_bringup.floors import FloorUnsupported, run_numpy_floor
 from exo_bringup.offline import run_offline
-from exo_bringup.orchestrator import GraphError
+from exo_bringup.orchestrator import DEFAULT_RT_PRIORITY, GraphError
 from exo_bringup.scenario import load_scenario
 from exo_common.realtime import fifo_permitted
 
@@ -45,7 +45,7 @@ def test_quick_bench_writes_the_documented_json(tmp_path):
                              str(out)], capture_output=True, text=True, timeout=300)
     assert result.returncode == 0, result.stderr
     document = json.loads(out.read_text())
-    fifo = fifo_permitted(50)  # exo run's default in realtime where permitted
+    fifo = fifo_permitted(DEFAULT_RT_PRIORITY)  # exo run's default in realtime where permitted
     assert document["schema"] == "exo-bench/2" and document["quick"] is True
     assert document["sched_fifo_permitted"] is fifo
     assert {"cpu", "cores", "python", "rclpy", "rmw"} <= set(document["machine"])
@@ -59,7 +59,7 @@ def test_quick_bench_writes_the_documented_json(tmp_path):
     assert set(pingpong) == {"executor", "hot_path", "paced"} | (fifo_pingpongs if fifo else set())
     for key, figures in pingpong.items():
         assert figures["round_trips"] > 0 and _number(figures["connect_s"])
-        assert figures["realtime_priority"] == (50 if key in fifo_pingpongs else 0)
+        assert figures["realtime_priority"] == (DEFAULT_RT_PRIORITY if key in fifo_pingpongs else 0)
         assert all(_number(figures["rtt_us"][k]) for k in ("p50", "p99", "max"))
         paced = key.startswith("paced")
         assert ("round_trips_per_s" in figures) is not paced
@@ -73,7 +73,7 @@ def test_quick_bench_writes_the_documented_json(tmp_path):
     for key in lockstep_runs:
         run = lockstep[key]
         _spread(run["real_time_factor"])
-        assert run["realtime_priority"] == (50 if key == "sched_fifo" else 0)
+        assert run["realtime_priority"] == (DEFAULT_RT_PRIORITY if key == "sched_fifo" else 0)
         # each ceiling from the free-running ping-pong under the run's own scheduling
         ceiling = pingpong[run["ceiling_from"].removeprefix("pingpong.")]
         assert "round_trips_per_s" in ceiling
@@ -87,7 +87,7 @@ def test_quick_bench_writes_the_documented_json(tmp_path):
     assert ("sched_fifo" in realtime) is fifo
     runs = (realtime, realtime["sched_fifo"]) if fifo else (realtime,)
     assert startup["runs"] == len(lockstep_runs) + len(runs)
-    for run, priority in zip(runs, (0, 50), strict=False):
+    for run, priority in zip(runs, (0, DEFAULT_RT_PRIORITY), strict=False):
         assert run["realtime_priority"] == priority and run["recording"] is True
         # each latency against the paced ping-pong under the run's own scheduling
         floor = pingpong[run["latency_floor_from"].removeprefix("pingpong.")]
@@ -127,7 +127,7 @@ def test_a_failed_sched_fifo_run_fails_the_bench_instead_of_counting_as_refused(
 
     monkeypatch.setattr(bench, "run_graph", run_graph)
     with pytest.raises(GraphError, match="stalled"):
-        bench.bench_graph(bench.QUICK, pingpong, 50, lambda line: None, tmp_path)
+        bench.bench_graph(bench.QUICK, pingpong, DEFAULT_RT_PRIORITY, lambda line: None, tmp_path)
 
 
 def test_a_hung_measurement_is_recorded_and_ended_with_the_processes_it_started(tmp_path):

@@ -45,6 +45,7 @@ from .orchestrator import (
     run_graph,
 )
 from .pingpong import HOPS_PER_ROUND_TRIP
+from .recorder import PER_SAMPLE_TOPICS
 
 SCHEMA = "exo-bench/2"
 SCENARIO = "paper_nominal"
@@ -60,12 +61,14 @@ GOALS = {"offline_run_s": 0.05, "lockstep_real_time_factor": 5.0,
 # ahead in chunks and waits for no one, so it is not a hop.
 LOCKSTEP_HANDSHAKE = ("/joint_states", "/joint_command")
 HOPS_PER_SAMPLE = len(LOCKSTEP_HANDSHAKE)
-# what a realtime run records once per sample
-PER_SAMPLE_TOPICS = ("/joint_states", "/joint_command", "/exo/eso")
 # s beyond the measured seconds before the EventsExecutor ping-pong counts as hung: start-up
 # and connection (about 1 s), warm-up, the ping-pong's own 5 s stop margin, and 5 s for an
 # echo process that ignores SIGTERM
 EVENTS_EXECUTOR_SLACK = 20.0
+# the ping-pongs bench_pingpong measures (the SCHED_FIFO ones where permitted); each times
+# its echo's start-up too, the start-up floor
+MEASURED_PINGPONGS = ("executor", "hot_path", "paced", "hot_path_sched_fifo",
+                      "paced_sched_fifo")
 
 
 @dataclass(frozen=True)
@@ -137,6 +140,7 @@ def bench_offline(plan: Plan, say) -> dict:
         totals.append(time.perf_counter() - start)
         walls.append(result.wall_time)
     samples = result.samples
+    run_numpy_floor(scenario)  # warm-up, as the engine had
     floor_walls = [run_numpy_floor(scenario)[1] for _ in range(plan.floor_repeats)]
     run_s, floor_s = statistics.median(walls), statistics.median(floor_walls)
     say(f"offline: {run_s * 1e3:.1f} ms per {result.duration:g} s run; numpy floor "
@@ -236,41 +240,43 @@ def bench_graph(plan: Plan, pingpong: dict, fifo_priority: int, say,
                 raise GraphError(f"lockstep run: exo_metrics lost {document['lost_samples']} "
                                  "samples; the figures would not be of a whole run")
         ceiling = lockstep_ceiling(pingpong[ceiling_from]["round_trips_per_s"], samples_per_s)
-        lockstep[key] = {"real_time_factor": _spread(rates),
+        spread = _spread(rates)
+        lockstep[key] = {"real_time_factor": spread,
                          "realtime_priority": document["timing"]["realtime_priority"],
                          "ceiling_real_time_factor": ceiling,
                          "ceiling_from": f"pingpong.{ceiling_from}",
-                         "fraction_of_ceiling": statistics.median(rates) / ceiling}
-        say(f"lockstep, {key.replace('_', ' ')}: {statistics.median(rates):.2f}x real time, "
+                         "fraction_of_ceiling": spread["median"] / ceiling}
+        say(f"lockstep, {key.replace('_', ' ')}: {spread['median']:.2f}x real time, "
             f"ceiling {ceiling:.2f}")
     rate = lockstep["no_recording"]["real_time_factor"]["median"]
     lockstep.update(goal_real_time_factor=GOALS["lockstep_real_time_factor"],
                     meets_goal=rate >= GOALS["lockstep_real_time_factor"])
 
     # normal scheduling first (what `exo run` gets where SCHED_FIFO is not permitted)
-    realtime = _realtime(scenario, plan, workdir / "realtime", 0, pingpong, "paced",
-                         startups, say)
+    realtime, startup_s = _realtime(scenario, plan, workdir / "realtime", 0, pingpong,
+                                    "paced", say)
+    startups.append(startup_s)
     if fifo_priority:
-        realtime["sched_fifo"] = _realtime(scenario, plan, workdir / "realtime_fifo",
-                                           fifo_priority, pingpong, "paced_sched_fifo",
-                                           startups, say)
+        realtime["sched_fifo"], startup_s = _realtime(
+            scenario, plan, workdir / "realtime_fifo", fifo_priority, pingpong,
+            "paced_sched_fifo", say)
+        startups.append(startup_s)
     # the start-up floor: one rclpy process started and one peer discovered (the
     # ping-pong's echo process, from its start until both of its topics are matched)
-    connects = [figures["connect_s"] for figures in pingpong.values()]
-    startup_s = statistics.median(startups)
-    startup = {"runs": len(startups), "startup_s": _spread(startups),
-               "goal_s": GOALS["startup_s"], "meets_goal": startup_s <= GOALS["startup_s"],
-               "floor_s": _spread(connects),
-               "over_floor": startup_s / statistics.median(connects)}
+    connects = [pingpong[key]["connect_s"] for key in MEASURED_PINGPONGS if key in pingpong]
+    spread, floor = _spread(startups), _spread(connects)
+    startup = {"runs": len(startups), "startup_s": spread, "goal_s": GOALS["startup_s"],
+               "meets_goal": spread["median"] <= GOALS["startup_s"], "floor_s": floor,
+               "over_floor": spread["median"] / floor["median"]}
     return lockstep, startup, realtime
 
 
 def _realtime(scenario, plan: Plan, out: Path, priority: int, pingpong: dict, floor_from: str,
-              startups: list, say) -> dict:
+              say) -> tuple[dict, float]:
+    """A recorded realtime run's section, and its start-up time."""
     document = run_graph(RunRequest(scenario, CONTROLLER, mode="realtime",
                                     duration=plan.realtime_duration, out=out, bag=out / "bag",
                                     realtime_priority=priority))
-    startups.append(document["timing"]["startup_s"])
     t = document["timing"]
     expected = round(plan.realtime_duration / scenario.plant.dt)
     bag_samples = {topic: document["bag_messages"][topic] for topic in PER_SAMPLE_TOPICS}
@@ -310,7 +316,7 @@ def _realtime(scenario, plan: Plan, out: Path, priority: int, pingpong: dict, fl
                        and latency["p99"] <= GOALS["realtime_latency_p99_ms"]
                        and t["catch_up_ticks"] <= GOALS["realtime_catch_up_ticks"]
                        and max(metrics_lost, bag_lost) <= GOALS["realtime_lost_samples"]),
-    }
+    }, t["startup_s"]
 
 
 def run_bench(quick: bool, try_events_executor: bool = False, say=lambda line: None) -> dict:
@@ -331,7 +337,7 @@ def run_bench(quick: bool, try_events_executor: bool = False, say=lambda line: N
         lockstep, startup, realtime = bench_graph(plan, document["pingpong"], fifo_priority,
                                                   say, Path(tmp))
     document.update(lockstep=lockstep, startup=startup, realtime=realtime)
-    if try_events_executor:  # last: its start-up is not one of the start-up floor's
+    if try_events_executor:
         document["pingpong"]["events_executor"] = bench_events_executor(plan, say)
     return document
 

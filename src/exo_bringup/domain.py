@@ -32,8 +32,8 @@ class DomainLease:
             self._handle = None
 
 
-def _try_lock(domain: int):
-    """The lock file's handle if this process now holds ``domain``, else None."""
+def _lock_dir() -> Path:
+    """LOCK_DIR, created if need be; DomainError if this process cannot use it."""
     try:
         LOCK_DIR.mkdir(exist_ok=True)
     except OSError as err:
@@ -42,8 +42,13 @@ def _try_lock(domain: int):
     if not os.access(LOCK_DIR, os.W_OK):
         raise DomainError(f"cannot use the domain lock directory {LOCK_DIR}: not writable "
                           "(another user's?); point TMPDIR elsewhere")
+    return LOCK_DIR
+
+
+def _try_lock(directory: Path, domain: int):
+    """The lock file's handle if this process now holds ``domain``, else None."""
     try:
-        handle = open(LOCK_DIR / f"{domain}.lock", "a")  # "a": never truncates
+        handle = open(directory / f"{domain}.lock", "a")  # "a": never truncates
     except PermissionError:
         return None  # another user's lock file: their run holds or held the domain
     try:
@@ -63,15 +68,16 @@ def lease_domain(environ=os.environ) -> DomainLease:
     if given:
         if not given.isdigit() or not 0 <= int(given) <= LAST:
             raise DomainError(f"ROS_DOMAIN_ID={given!r}: expected an integer in 0..{LAST}")
-        handle = _try_lock(int(given))
+        handle = _try_lock(_lock_dir(), int(given))
         if handle is None:
             raise DomainError(f"ROS_DOMAIN_ID={given} is in use by another exo run; unset it "
                               "to get a free domain")
         return DomainLease(int(given), handle)
+    directory = _lock_dir()
     start = FIRST + os.getpid() % (LAST - FIRST + 1)
     for offset in range(LAST - FIRST + 1):
         domain = FIRST + (start - FIRST + offset) % (LAST - FIRST + 1)
-        handle = _try_lock(domain)
+        handle = _try_lock(directory, domain)
         if handle is not None:
             return DomainLease(domain, handle)
     raise DomainError(f"no free ROS domain in {FIRST}..{LAST}: {LAST - FIRST + 1} exo runs "

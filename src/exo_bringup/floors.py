@@ -15,6 +15,8 @@ import time
 
 import numpy as np
 
+from exo_common.stamps import JOINTS
+
 from .offline import initial_state
 from .scenario import Scenario
 
@@ -57,7 +59,7 @@ def run_numpy_floor(scenario: Scenario, duration: float | None = None) -> tuple[
     d = np.zeros(2)
     if disturbance.type == "step_torque":
         d_active = np.zeros(2)
-        d_active[("hip", "knee").index(disturbance.joint)] = disturbance.magnitude
+        d_active[JOINTS.index(disturbance.joint)] = disturbance.magnitude
 
     def dynamics(x: np.ndarray, tau: np.ndarray) -> np.ndarray:
         q, v = x[:2], x[2:]
@@ -93,17 +95,16 @@ def run_numpy_floor(scenario: Scenario, duration: float | None = None) -> tuple[
         u = np.clip((kp * (yd - z[0]) + kd * (dyd - z[1]) - z[2]) / b0, -limit, limit)
         if disturbance.type == "step_torque" and t >= start_d:
             d = d_active
-        h = dt
         k1 = dynamics(x, u - d)
-        k2 = dynamics(x + 0.5 * h * k1, u - d)
-        k3 = dynamics(x + 0.5 * h * k2, u - d)
-        k4 = dynamics(x + h * k3, u - d)
-        x = x + h / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+        k2 = dynamics(x + 0.5 * dt * k1, u - d)
+        k3 = dynamics(x + 0.5 * dt * k2, u - d)
+        k4 = dynamics(x + dt * k3, u - d)
+        x = x + dt / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
         applied = u
     wall = time.perf_counter() - start
     joints = {joint: {"rmse": math.sqrt(sq_e[i] / samples), "iae": abs_e[i] * dt,
                       "ise": sq_e[i] * dt, "iau": abs_u[i] * dt,
                       "max_abs_error": float(max_e[i]), "tv_u": tv[i] / (samples * dt)}
-              for i, joint in enumerate(("hip", "knee"))}
+              for i, joint in enumerate(JOINTS)}
     return {joint: {key: float(value) for key, value in indices.items()}
             for joint, indices in joints.items()}, wall

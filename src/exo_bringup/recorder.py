@@ -33,6 +33,7 @@ TOPICS = (
     ("/clock", Clock, "rosgraph_msgs/msg/Clock", CLOCK_QOS),
     ("/exo/eso", JointState, "sensor_msgs/msg/JointState", COMMAND_QOS),  # when published
 )
+PER_SAMPLE_TOPICS = ("/joint_states", "/joint_command", "/exo/eso")  # one message per sample
 OPTIONAL_TOPICS = ("/exo/metrics", "/exo/eso")  # the run may start before they have data
 _STAMP = struct.Struct("<iI")  # after the 4-byte CDR encapsulation header (little endian)
 
@@ -84,6 +85,7 @@ class BagRecorder:
         written = 0
         write = self.writer.write
         for subscription, connection, topic in self._channels:
+            taken_here, last = 0, self._last_stamp[topic]
             with subscription.handle:
                 take = subscription.handle.take_message
                 while True:
@@ -95,18 +97,19 @@ class BagRecorder:
                     if stamp is None:
                         # the bag records what was published, also a malformed message
                         # (a faulty node's): at the topic's last stamp, and counted
-                        stamp = self._last_stamp[topic]
+                        stamp = last
                         self.unstamped[topic] += 1
-                    self._last_stamp[topic] = stamp
+                    last = stamp
                     write(connection, stamp, data)
-                    written += 1
-                    self.counts[topic] += 1
+                    taken_here += 1
+            self._last_stamp[topic] = last
+            self.counts[topic] += taken_here
+            written += taken_here
         return written
 
     def complete(self, samples: int) -> bool:
         """Every sample of the run, its command and its observer state recorded."""
-        return all(self.counts[topic] >= samples
-                   for topic in ("/joint_states", "/joint_command", "/exo/eso"))
+        return all(self.counts[topic] >= samples for topic in PER_SAMPLE_TOPICS)
 
     def close(self) -> None:
         self.drain()

@@ -60,4 +60,7 @@ def test_the_recorder_takes_a_log_time_only_from_a_valid_stamp(sec, nanosec, exp
     data = JointStateEncoder().encode(0, 0, effort=(1.0, 2.0))
     data = data[:4] + struct.pack("<iI", sec, nanosec) + data[12:]
     assert stamp_ns(data) == expected
-    assert stamp_ns(b"\x00\x01\x00\x00junk") is None  # too short to hold a stamp
+
+
+def test_the_recorder_takes_no_log_time_from_bytes_too_short_for_a_stamp():
+    assert stamp_ns(b"\x00\x01\x00\x00junk") is None

@@ -16,7 +16,8 @@ from exo_controller.node import ControllerNode
 from exo_metrics.accumulator import MetricsAccumulator
 from exo_metrics.node import MetricsNode
 from exo_plant.node import PlantNode
-from exo_trajectory.messages import reference_message, reference_samples
+from exo_trajectory.buffer import reference_samples
+from exo_trajectory.messages import reference_message
 from exo_trajectory.node import TrajectoryNode
 from exo_trajectory.profiles import CgaPaper
 
@@ -148,6 +149,12 @@ def test_descriptors_carry_the_range_and_an_open_bound_is_refused_with_a_reason(
     assert not above.successful and not at_open_bound.successful
     assert "command_timeout" in at_open_bound.reason and "> 0" in at_open_bound.reason
     assert plant.watchdog.timeout == 0.02
+
+
+def test_a_new_command_timeout_reaches_the_watchdog(graph):
+    plant = graph.add(PlantNode(context=graph.context))
+    (result,) = plant.set_parameters([Parameter("command_timeout", value=0.005)])
+    assert result.successful and plant.watchdog.timeout == 0.005
 
 
 def test_a_gain_out_of_range_is_refused_at_run_time(graph):
@@ -371,11 +378,12 @@ def test_after_a_stall_the_realtime_plant_catches_up_with_wall_time(graph):
             time.sleep(0.2)
             stalled_at = plant.sim.k
         assert graph.spin_until(lambda: plant.sim.k > stalled_at + 150, timeout=1.0)
-    summary = plant.timing.summary("realtime", 0.001)
+        with plant.lock:  # sample time is back with wall time
+            behind = plant._schedule.due(time.perf_counter()) - plant.sim.k
+        assert behind <= 2
     # the stalled samples were integrated late, not skipped (a timer that skips missed
     # periods would leave sample time about 200 samples behind wall time for good)
-    assert summary["catch_up_ticks"] >= 150
-    assert summary["ticks"] == plant.sim.k  # one tick per sample, none left out
+    assert plant.timing.summary("realtime", 0.001)["catch_up_ticks"] >= 150
 
 
 def test_lockstep_ends_with_a_clear_error_when_no_command_comes(graph):

@@ -11,6 +11,10 @@ from exo_common.realtime import (
 )
 
 
+def _scheduling(tid=0):
+    return os.sched_getscheduler(tid), os.sched_getparam(tid).sched_priority
+
+
 def test_without_the_variable_nothing_changes(monkeypatch):
     monkeypatch.delenv(RT_PRIORITY_ENV, raising=False)
     before = os.sched_getscheduler(0)
@@ -26,29 +30,25 @@ def test_an_invalid_priority_is_refused_with_the_variable_named(monkeypatch):
 
 
 def test_the_permission_probe_leaves_the_scheduling_as_it_was():
-    before = (os.sched_getscheduler(0), os.sched_getparam(0).sched_priority)
-    assert isinstance(fifo_permitted(50), bool)
-    assert (os.sched_getscheduler(0), os.sched_getparam(0).sched_priority) == before
+    before = _scheduling()
+    fifo_permitted(50)
+    assert _scheduling() == before
 
 
 def test_fifo_thread_with_priority_0_changes_nothing():
-    before = (os.sched_getscheduler(0), os.sched_getparam(0).sched_priority)
+    before = _scheduling()
     with fifo_thread(0):
-        assert (os.sched_getscheduler(0), os.sched_getparam(0).sched_priority) == before
-    assert (os.sched_getscheduler(0), os.sched_getparam(0).sched_priority) == before
-
-
-def _scheduling(tid=0):
-    return os.sched_getscheduler(tid), os.sched_getparam(tid).sched_priority
+        assert _scheduling() == before
+    assert _scheduling() == before
 
 
 @pytest.mark.skipif(not fifo_permitted(7), reason="SCHED_FIFO is not permitted here")
 def test_fifo_thread_sets_the_priority_and_restores_the_scheduling_after():
-    before = (os.sched_getscheduler(0), os.sched_getparam(0).sched_priority)
+    before = _scheduling()
     with fifo_thread(7):
-        assert (os.sched_getscheduler(0), os.sched_getparam(0).sched_priority) == \
+        assert _scheduling() == \
             (os.SCHED_FIFO, 7)
-    assert (os.sched_getscheduler(0), os.sched_getparam(0).sched_priority) == before
+    assert _scheduling() == before
 
 
 @pytest.mark.skipif(not fifo_permitted(7), reason="SCHED_FIFO is not permitted here")

@@ -81,9 +81,3 @@ def test_the_watchdog_cuts_the_torque_for_a_controller_that_answers_too_late():
     watchdog = CommandWatchdog(0.02, 0.001)
     assert watchdog.verdict(1.000, 0.9999, 1000, 980) is None      # 20 samples behind
     assert watchdog.verdict(1.000, 0.9999, 1000, 979) == "lagging"
-
-
-def test_a_new_watchdog_timeout_acts_from_the_next_verdict():
-    watchdog = CommandWatchdog(0.02, 0.001)
-    watchdog.timeout = 0.005
-    assert watchdog.verdict(1.010, 1.000, 1010, 1009) == "silent"

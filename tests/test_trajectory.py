@@ -1,9 +1,11 @@
 """References: analytic derivatives, the stride's C2 wrap, the limits check."""
 import math
+from types import SimpleNamespace
 
 import pytest
 
 from exo_common.params import ParameterError
+from exo_trajectory.buffer import MalformedReference, reference_samples
 from exo_trajectory.limits import JointLimits, check_limits
 from exo_trajectory.params import TRAJECTORY_PARAM_SPECS, TrajectoryConfig
 from exo_trajectory.profiles import CgaPaper, CgaStride
@@ -85,3 +87,29 @@ def test_sampling_many_times_at_once_equals_sampling_each(profile):
     times = np.arange(0.0, 8.0, 0.0137)
     expected = np.array([profile.sample(t) for t in times])
     np.testing.assert_allclose(profile.sample_many(times), expected, rtol=1e-12, atol=1e-12)
+
+
+def _chunk(points, names=("hip", "knee"), start_ns=5_000_000):
+    """A JointTrajectory-shaped message of (position, velocity, acceleration) pairs."""
+    def time(ns):
+        return SimpleNamespace(sec=ns // 10**9, nanosec=ns % 10**9)
+    return SimpleNamespace(joint_names=list(names), header=SimpleNamespace(stamp=time(start_ns)),
+                           points=[SimpleNamespace(positions=p, velocities=v, accelerations=a,
+                                                   time_from_start=time(i * 1_000_000))
+                                   for i, (p, v, a) in enumerate(points)])
+
+
+def test_a_reference_chunk_reads_as_samples_from_its_stamp():
+    start, samples = reference_samples(_chunk([([1.0, 2.0], [3.0, 4.0], [5.0, 6.0])] * 2),
+                                       1_000_000)
+    assert start == 5 and samples == [(1.0, 3.0, 5.0, 2.0, 4.0, 6.0)] * 2
+
+
+@pytest.mark.parametrize("chunk, reason", [
+    (_chunk([([1.0, math.nan], [0.0, 0.0], [0.0, 0.0])]), "not finite"),
+    (_chunk([([1.0, 2.0], [0.0, 0.0], [0.0, 0.0])], names=("knee", "hip")), "joint_names"),
+    (_chunk([([1.0], [0.0], [0.0])]), "2 positions"),
+])
+def test_a_malformed_reference_chunk_is_refused(chunk, reason):
+    with pytest.raises(MalformedReference, match=reason):
+        reference_samples(chunk, 1_000_000)

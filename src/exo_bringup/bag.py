@@ -15,8 +15,9 @@ from rosbags.typesys import Stores, get_typestore
 
 from exo_common.cdr import CdrError
 from exo_common.guard import MessageGuard
-from exo_common.stamps import dt_to_ns, sample_index
+from exo_common.stamps import dt_to_ns
 from exo_metrics.stream import MetricsStream, take_state_message
+from exo_trajectory.buffer import MalformedReference, reference_samples
 
 
 class BagError(ValueError):
@@ -72,17 +73,20 @@ def _bag_metrics(path: Path) -> dict:
         dt_ns = _dt_ns(path, reader, typestore)
         stream = MetricsStream(dt_ns * 1e-9)
         guard = MessageGuard(dt_ns, need_position=True, need_effort=True)
+        refused_references = 0
         wanted = [c for c in reader.connections if c.topic in ("/joint_states", "/exo/reference")]
         for connection, _, data in reader.messages(wanted):
             if connection.topic == "/joint_states":  # checked as the metrics node checks them
                 take_state_message(stream, guard, data)
             else:
-                msg = typestore.deserialize_cdr(data, connection.msgtype)
-                start = sample_index(msg.header.stamp.sec, msg.header.stamp.nanosec, dt_ns)
-                stream.add_reference(start, [
-                    (p.positions[0], p.velocities[0], p.accelerations[0],
-                     p.positions[1], p.velocities[1], p.accelerations[1]) for p in msg.points])
+                try:  # checked as the nodes check them
+                    stream.add_reference(*reference_samples(
+                        typestore.deserialize_cdr(data, connection.msgtype), dt_ns))
+                except MalformedReference:
+                    refused_references += 1
     summary = stream.summary()
     if guard.refused_total:  # e.g. what a faulty node published into the recorded graph
         summary["refused_messages"] = dict(guard.refused)
+    if refused_references:
+        summary["refused_references"] = refused_references
     return summary

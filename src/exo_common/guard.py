@@ -12,6 +12,7 @@ from .stamps import JOINTS, sample_index
 
 _JOINTS_IN_ORDER = list(JOINTS)
 _JOINTS_SORTED = sorted(JOINTS)
+_SIZES = (0, len(JOINTS))  # each array is empty or has one value per joint
 REASONS = ("malformed", "unknown_joints", "wrong_size", "non_finite", "stamp_backwards",
            "stamp_ahead")
 
@@ -53,9 +54,9 @@ class MessageGuard:
         in_order = names == _JOINTS_IN_ORDER
         if not in_order and sorted(names) != _JOINTS_SORTED:
             return self._refuse("unknown_joints")
-        # each array is empty or has one value per name (sensor_msgs/JointState's rule)
-        if len(position) not in (0, 2) or len(velocity) not in (0, 2) or \
-                len(effort) not in (0, 2) or (self.need_position and not position) or \
+        # sensor_msgs/JointState's rule for each array, the names being the two joints
+        if len(position) not in _SIZES or len(velocity) not in _SIZES or \
+                len(effort) not in _SIZES or (self.need_position and not position) or \
                 (self.need_effort and not effort):
             return self._refuse("wrong_size")
         if not in_order:

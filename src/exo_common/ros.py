@@ -32,7 +32,6 @@ from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
 from .params import ParameterError, ParamSpec
 from .realtime import take_rt_priority
-from .stamps import sample_index
 
 _ROS_TYPES = {"double": ParameterType.PARAMETER_DOUBLE,
               "int": ParameterType.PARAMETER_INTEGER,
@@ -132,11 +131,6 @@ def declare_from_specs(node, specs: tuple[ParamSpec, ...], on_change=None) -> di
         raise StartRefused(f"{node.get_name()}: {err}".splitlines()[0]) from None
     declared["done"] = True
     return {spec.name: _plain(node.get_parameter(spec.name).value) for spec in specs}
-
-
-def stamp_to_index(stamp, dt_ns: int) -> int:
-    """Sample index of a builtin_interfaces/Time."""
-    return sample_index(stamp.sec, stamp.nanosec, dt_ns)
 
 
 def set_stamp(stamp, index: int, dt_ns: int) -> None:

@@ -105,7 +105,7 @@ class PlantNode(Node):
         self.held = False
 
         self.start_point = None
-        self._references = ReferenceReader(self.dt_ns, self.get_logger())
+        self.references = ReferenceReader(self.dt_ns, self.get_logger())
         if self.config.initial_state == "explicit":
             self.start_point = (self.config.initial_position, self.config.initial_velocity)
             self._reference_sub = None
@@ -154,7 +154,7 @@ class PlantNode(Node):
     def _on_reference(self, msg: JointTrajectory) -> None:
         if self.start_point is not None:
             return
-        chunk = self._references.read(msg)
+        chunk = self.references.read(msg)
         if chunk is None or chunk[0] != 0 or not chunk[1]:
             return
         first = chunk[1][0]
@@ -334,7 +334,8 @@ class PlantNode(Node):
         with self.lock:
             report = DiagnosticArray(status=[input_status(
                 "exo_plant", self.guard, {"watchdog_ticks": self.timing.watchdog_ticks,
-                                          "sample": self.sim.k})])
+                                          "sample": self.sim.k,
+                                          "refused_reference": self.references.refused})])
             set_stamp(report.header.stamp, self.sim.k, self.dt_ns)
         self.diagnostics_pub.publish(report)
 

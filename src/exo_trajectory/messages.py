@@ -6,14 +6,14 @@ the conversion is exact on the sample grid.
 """
 from __future__ import annotations
 
-import math
-
 import numpy as np
 from builtin_interfaces.msg import Duration
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
-from exo_common.ros import set_stamp, stamp_to_index
-from exo_common.stamps import JOINTS, sample_index
+from exo_common.ros import set_stamp
+from exo_common.stamps import JOINTS
+
+from .buffer import MalformedReference, reference_samples
 
 JOINT_NAMES = list(JOINTS)
 
@@ -34,29 +34,6 @@ def reference_message(profile, start: int, count: int, dt: float, dt_ns: int) ->
     return msg
 
 
-class MalformedReference(ValueError):
-    """A /exo/reference message that cannot be read as [hip, knee] samples."""
-
-
-def reference_samples(msg: JointTrajectory, dt_ns: int) -> tuple[int, list[tuple]]:
-    """(first sample index, [(hip, hip', hip'', knee, knee', knee''), ...])."""
-    if list(msg.joint_names) != JOINT_NAMES:
-        raise MalformedReference(f"joint_names {list(msg.joint_names)!r}, expected {JOINT_NAMES}")
-    start = stamp_to_index(msg.header.stamp, dt_ns)
-    samples = []
-    for i, point in enumerate(msg.points):
-        offset = sample_index(point.time_from_start.sec, point.time_from_start.nanosec, dt_ns)
-        if offset != i:
-            raise MalformedReference(f"point {i} is at sample offset {offset}; points must be "
-                                     "consecutive samples")
-        p, v, a = point.positions, point.velocities, point.accelerations
-        if not (len(p) == len(v) == len(a) == 2):
-            raise MalformedReference(f"point {i} does not have 2 positions, velocities and "
-                                     "accelerations")
-        samples.append((p[0], v[0], a[0], p[1], v[1], a[1]))
-    return start, samples
-
-
 class ReferenceReader:
     """Reads /exo/reference messages for a node: refuses (counts and logs) a malformed or
     non-finite one, so no node acts on it."""
@@ -70,8 +47,6 @@ class ReferenceReader:
         """(first sample index, samples), or None if refused."""
         try:
             start, samples = reference_samples(msg, self.dt_ns)
-            if not all(math.isfinite(x) for sample in samples for x in sample):
-                raise MalformedReference("a value is not finite")
         except MalformedReference as err:
             self.refused += 1
             self.logger.warning(f"ignored /exo/reference message: {err}",

@@ -14,7 +14,7 @@ from mcap_ros2.decoder import DecoderFactory
 from exo_bringup.analysis import read_series
 from exo_bringup.bag import bag_metrics
 from exo_bringup.offline import Switch, run_offline
-from exo_bringup.orchestrator import DEFAULT_RT_PRIORITY, RunRequest, run_graph
+from exo_bringup.orchestrator import DEFAULT_RT_PRIORITY, GraphError, RunRequest, run_graph
 from exo_bringup.scenario import load_scenario
 from exo_common.realtime import fifo_permitted
 
@@ -75,6 +75,16 @@ def test_a_safety_fault_in_the_graph_latches_where_offline_does(tmp_path):
     assert offline.safety_fault is not None
     assert document["safety_fault"] == offline.safety_fault
     _close(document["joints"], offline.joints)
+
+
+def test_a_diverging_graph_run_ends_with_the_plants_reason(tmp_path):
+    diverging = {"exo_controller": {"b0": [0.000001, 0.000001],
+                                    "torque_limit": [1.0e9, 1.0e9]}}
+    request = RunRequest(load_scenario("paper_nominal", diverging), "pd_adrc", duration=2.0,
+                         out=tmp_path)
+    with pytest.raises(GraphError, match="exo_plant exited with status 1: .*non-finite"):
+        run_graph(request)
+    assert _children_of(tmp_path) == []
 
 
 def test_the_bag_holds_8000_joint_states_1_ms_apart(recorded):

@@ -6,7 +6,7 @@ import pytest
 
 from exo_common.params import ParameterError
 from exo_plant.model import ExoskeletonModel, PlantParams
-from exo_plant.simulator import Disturbance, PlantSimulator
+from exo_plant.simulator import Disturbance, PlantSimulator, StateDivergedError
 
 GRID = [(q1, q2) for q1 in np.linspace(-math.pi, math.pi, 9)
         for q2 in np.linspace(-math.pi, math.pi, 13)]
@@ -142,3 +142,11 @@ def test_plant_params_from_yaml_keeps_table_1_defaults(tmp_path):
     path.write_text("m2: 4.0\nvariant: textbook\n")
     params = PlantParams.from_yaml(str(path))
     assert (params.m2, params.variant, params.L1) == (4.0, "textbook", 0.54)
+
+
+def test_a_step_to_a_non_finite_state_raises_and_changes_nothing(model):
+    sim = PlantSimulator(model, 0.001)
+    sim.reset((0.1, -0.2), (0.0, 0.0))
+    with pytest.raises(StateDivergedError, match="non-finite at t = 0.001 s"):
+        sim.step(math.inf, 0.0)
+    assert (sim.k, sim.q1, sim.q2, sim.dq1, sim.dq2) == (0, 0.1, -0.2, 0.0, 0.0)

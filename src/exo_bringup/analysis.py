@@ -21,8 +21,7 @@ from rosbags.typesys import Stores, get_typestore
 
 from exo_common.guard import MessageGuard
 from exo_common.stamps import dt_to_ns, sample_index
-from exo_controller.adrc import ControllerConfig
-from exo_plant.model import ExoskeletonModel
+from exo_controller.adrc import AdrcController, ControllerConfig
 from exo_plant.simulator import Disturbance, PlantConfig
 
 from .bag import BagError, custom_data, reading
@@ -65,22 +64,16 @@ class RunSeries:
         controller_core = {s.name for s in ControllerConfig.SPECS}
         controller = ControllerConfig.from_params(
             {k: v for k, v in self.parameters["exo_controller"].items() if k in controller_core})
-        model, nominal = plant.model, ExoskeletonModel(controller.nominal_model)
-        disturbance = plant.disturbance
-        start = np.inf if disturbance.type == "none" else disturbance.start_time - 1e-9 * self.dt
-        gains = controller.gains
+        model, disturbance = plant.model, plant.disturbance
+        start = disturbance.acts_from(self.dt)
+        core = AdrcController.from_config(controller)  # its v = b0 u or M_hat^-1 u
         f = np.empty_like(self.q)
         for k in range(len(self.t)):
             q1, q2 = self.q[k]
             u1, u2 = self.applied[k]  # what acted (realtime: held, stale or zeroed)
             d1, d2 = disturbance.torque(model, q1, q2) if self.t[k] >= start else (0.0, 0.0)
             a1, a2 = model.accel(q1, q2, self.dq[k, 0], self.dq[k, 1], u1 - d1, u2 - d2)
-            if gains.b0_mode == "inertia":
-                m11, m12, m22 = nominal.inertia(q2)
-                det = m11 * m22 - m12 * m12
-                v1, v2 = (m22 * u1 - m12 * u2) / det, (m11 * u2 - m12 * u1) / det
-            else:
-                v1, v2 = gains.b0[0] * u1, gains.b0[1] * u2
+            v1, v2 = core.acceleration_input(u1, u2, q2)
             f[k] = (a1 - v1, a2 - v2)
         return f
 

@@ -12,6 +12,7 @@ from pathlib import Path
 
 from exo_controller.adrc import CONTROLLER_TYPES
 from exo_controller.errors import DivergenceError
+from exo_plant.simulator import StateDivergedError
 
 from .offline import ProfileRefused, Switch, run_offline
 from .report import metrics_table, write_metrics_json
@@ -178,7 +179,7 @@ def _offline(args) -> int:
     try:
         result = run_offline(scenario, args.controller, None, tuple(args.switch),
                              progress=_print_progress if sys.stderr.isatty() else None)
-    except DivergenceError as err:
+    except (DivergenceError, StateDivergedError) as err:
         print(f"exo: error: the closed loop diverged: {err}", file=sys.stderr)
         return 1
     except (ProfileRefused, ValueError) as err:

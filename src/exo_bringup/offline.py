@@ -20,16 +20,15 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from exo_controller.adrc import CONTROLLER_TYPES, AdrcController
-from exo_controller.errors import DivergenceError
 from exo_controller.safety import SafetyMonitor
 from exo_metrics.accumulator import MetricsAccumulator
 from exo_plant.simulator import PlantSimulator
-from exo_trajectory.limits import Violation, check_limits
+from exo_trajectory.limits import Violation, sampled_limit_violations
 from exo_trajectory.params import limits_from_params
 
 from .scenario import Scenario
 
-REFERENCE_BLOCK = 4096  # reference samples computed at once
+REFERENCE_BLOCK = 4096  # reference samples made Python floats at once (bounded memory)
 
 
 class ProfileRefused(ValueError):
@@ -140,8 +139,10 @@ def run_offline(scenario: Scenario, controller_type: str | None = None,
     if not (duration > 0.0 and math.isfinite(duration)):
         raise ValueError(f"--duration: expected a number > 0, got {duration!r}")
     samples = int(round(duration / dt))
+    start = wallclock.perf_counter()  # the run's wall time: its set-up, reference and loop
     profile = scenario.trajectory.make_profile()
-    violations = check_limits(profile, scenario.trajectory.limits, duration, dt)
+    reference = profile.sample_many(np.arange(samples) * dt)  # as the trajectory node does
+    violations = sampled_limit_violations(reference, scenario.trajectory.limits, dt)
     if violations and scenario.trajectory.enforce_limits:
         raise ProfileRefused(f"profile {scenario.trajectory.profile_name!r} leaves the enforced "
                              f"limits: {violations[0].describe()}")
@@ -163,45 +164,34 @@ def run_offline(scenario: Scenario, controller_type: str | None = None,
     step = plant.step
     applied1 = applied2 = 0.0
     errors = [] if trace else None
-    start = wallclock.perf_counter()
-    try:
-        for first in range(0, samples, REFERENCE_BLOCK):
-            # the reference a block at a time, vectorised, as the trajectory node sends it
-            block = profile.sample_many(np.arange(first, min(first + REFERENCE_BLOCK, samples))
-                                        * dt).tolist()
-            for k, ref in enumerate(block, first):
-                t = k * dt
-                q1, q2 = plant.q1, plant.q2
-                update(ref[0] - q1, ref[3] - q2, applied1, applied2)
-                if errors is not None:
-                    errors.append((ref[0] - q1, ref[3] - q2))
-                if not safety.check(t, q1, q2, plant.dq1, plant.dq2):
-                    u1 = u2 = 0.0  # latched fault: safe torque off
-                elif k == next_switch:
-                    before = controller.torque
-                    _, group = pending.pop()
-                    for switch in group:
-                        controller.switch(switch.controller_type)
-                    next_switch = pending[-1][0] if pending else samples
-                    u1, u2 = compute(q1, q2, ref, dt)
-                    for switch in group:
-                        switch_log.append({"requested_time": switch.time,
-                                           "to": switch.controller_type, "accepted": True,
-                                           "time": t, "torque_step": {"hip": u1 - before[0],
-                                                                      "knee": u2 - before[1]}})
-                else:
-                    u1, u2 = compute(q1, q2, ref, dt)
-                step(u1, u2)
-                applied1, applied2 = u1, u2
-                if progress is not None and k % report_every == 0:
-                    progress(t, duration)
-    except ValueError:
-        # the metrics refuse a non-finite sample first when the plant's state diverged
-        state = (plant.q1, plant.q2, plant.dq1, plant.dq2)
-        if all(math.isfinite(x) for x in state):
-            raise
-        raise DivergenceError(f"the plant's state became non-finite at t = {k * dt:.3f} s "
-                              f"(q, q' = {state})") from None
+    for first in range(0, samples, REFERENCE_BLOCK):
+        for k, ref in enumerate(reference[first:first + REFERENCE_BLOCK].tolist(), first):
+            t = k * dt
+            q1, q2 = plant.q1, plant.q2
+            e1, e2 = ref[0] - q1, ref[3] - q2
+            update(e1, e2, applied1, applied2)
+            if errors is not None:
+                errors.append((e1, e2))
+            if not safety.check(t, q1, q2, plant.dq1, plant.dq2):
+                u1 = u2 = 0.0  # latched fault: safe torque off
+            elif k == next_switch:
+                before = controller.torque
+                _, group = pending.pop()
+                for switch in group:
+                    controller.switch(switch.controller_type)
+                next_switch = pending[-1][0] if pending else samples
+                u1, u2 = compute(q1, q2, ref, dt)
+                for switch in group:
+                    switch_log.append({"requested_time": switch.time,
+                                       "to": switch.controller_type, "accepted": True,
+                                       "time": t, "torque_step": {"hip": u1 - before[0],
+                                                                  "knee": u2 - before[1]}})
+            else:
+                u1, u2 = compute(q1, q2, ref, dt)
+            step(u1, u2)
+            applied1, applied2 = u1, u2
+            if progress is not None and k % report_every == 0:
+                progress(t, duration)
     wall = wallclock.perf_counter() - start
     fault = ({"time": safety.fault_time, "reason": safety.fault} if safety.fault else None)
     return RunResult(scenario.name, law, dt, samples, metrics.result(), wall,

@@ -222,8 +222,9 @@ class AdrcController:
             sw = math.tanh(s / g.sm_boundary_layer[i])
         return (abs(ddyd) + g.sm_K[i] + c * abs(de)) * sw
 
-    def _acceleration_input(self, u1: float, u2: float, q2: float) -> tuple[float, float]:
-        """v, the ESO's input, for torque u acting at knee angle q2."""
+    def acceleration_input(self, u1: float, u2: float, q2: float) -> tuple[float, float]:
+        """v, the ESO's input b0 u (scalar) or M_hat(q)^-1 u (inertia), for torque u
+        acting at knee angle q2."""
         if self._inertia:
             m11, m12, m22 = self.nominal.inertia(q2)
             det = m11 * m22 - m12 * m12
@@ -256,7 +257,7 @@ class AdrcController:
             return self.torque
         hip, knee = self.observers
         if self._started:
-            v1, v2 = self._acceleration_input(a1, a2, self._q2_previous)
+            v1, v2 = self.acceleration_input(a1, a2, self._q2_previous)
             hip.update(q1, v1, dt)
             knee.update(q2, v2, dt)
         else:

@@ -74,7 +74,7 @@ from exo_common.stamps import dt_to_ns
 from exo_trajectory.messages import ReferenceReader
 
 from .params import PLANT_NODE_PARAM_SPECS
-from .simulator import JOINTS, PlantConfig, PlantSimulator
+from .simulator import JOINTS, PlantConfig, PlantSimulator, StateDivergedError
 from .timing import TickSchedule, TimingStats
 from .watchdog import CommandWatchdog
 
@@ -205,7 +205,11 @@ class PlantNode(Node):
             self.clock_pub.publish(self._clock_msg)
 
     def _advance(self, tau1: float, tau2: float) -> None:
-        self.sim.step(tau1, tau2)
+        try:
+            self.sim.step(tau1, tau2)
+        except StateDivergedError as err:
+            self._finish()
+            raise StopNode(1, f"{err}; ending the run") from None
         self.applied = (tau1, tau2)
         if self.sim.k >= self.samples:
             self._finish()

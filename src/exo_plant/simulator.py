@@ -19,6 +19,10 @@ from .model import MODEL_PARAM_SPECS, ExoskeletonModel, params_from_resolved
 DISTURBANCE_TYPES = ("none", "step_torque", "payload")
 
 
+class StateDivergedError(ArithmeticError):
+    """The leg's state would become NaN or infinite; step() changed nothing."""
+
+
 @dataclass(frozen=True)
 class Disturbance:
     """d(t, q) of Eq. 1, acting on one joint from ``start_time``.
@@ -46,6 +50,11 @@ class Disturbance:
         if self.type == "payload" and self.magnitude < 0.0:
             raise ParameterError("disturbance.magnitude", "with disturbance.type payload (a "
                                  f"mass, kg), expected a number >= 0, got {self.magnitude!r}")
+
+    def acts_from(self, dt: float) -> float:
+        """The time from which it acts (inf for none), less 1e-9 dt so that the sample at
+        start_time counts however k dt rounds."""
+        return math.inf if self.type == "none" else self.start_time - 1e-9 * dt
 
     def torque(self, model: ExoskeletonModel, q1: float, q2: float) -> tuple[float, float]:
         """d for an active disturbance at configuration q."""
@@ -133,8 +142,7 @@ class PlantSimulator:
         self.substeps = substeps
         disturbance = disturbance or Disturbance()
         self.disturbance = disturbance
-        self._disturbance_start = (math.inf if disturbance.type == "none"
-                                   else disturbance.start_time - 1e-9 * dt)
+        self._disturbance_start = disturbance.acts_from(dt)
         self.reset((0.0, 0.0), (0.0, 0.0))
 
     @classmethod
@@ -155,7 +163,10 @@ class PlantSimulator:
         return self.k * self.dt
 
     def step(self, tau1: float, tau2: float) -> None:
-        """Advance one period with torque (tau1, tau2) held (zero-order hold)."""
+        """Advance one period with torque (tau1, tau2) held (zero-order hold).
+
+        Raises StateDivergedError, the state unchanged, when the new state is not
+        finite (a diverging closed loop, or a non-finite torque)."""
         active = self.k * self.dt >= self._disturbance_start
         payload = active and self.disturbance.type == "payload"
         if active and not payload:
@@ -168,28 +179,35 @@ class PlantSimulator:
         h = self.dt / self.substeps
         half = 0.5 * h
         q1, q2, v1, v2 = self.q1, self.q2, self.dq1, self.dq2
-        for _ in range(self.substeps):
-            if payload:
-                d1, d2 = torque(model, q1, q2)
-            a1, a2 = accel(q1, q2, v1, v2, tau1 - d1, tau2 - d2)
-            k1v1, k1v2 = v1 + half * a1, v2 + half * a2
-            if payload:
-                d1, d2 = torque(model, q1 + half * v1, q2 + half * v2)
-            b1, b2 = accel(q1 + half * v1, q2 + half * v2, k1v1, k1v2, tau1 - d1, tau2 - d2)
-            k2v1, k2v2 = v1 + half * b1, v2 + half * b2
-            if payload:
-                d1, d2 = torque(model, q1 + half * k1v1, q2 + half * k1v2)
-            c1, c2 = accel(q1 + half * k1v1, q2 + half * k1v2, k2v1, k2v2,
-                           tau1 - d1, tau2 - d2)
-            k3v1, k3v2 = v1 + h * c1, v2 + h * c2
-            if payload:
-                d1, d2 = torque(model, q1 + h * k2v1, q2 + h * k2v2)
-            e1, e2 = accel(q1 + h * k2v1, q2 + h * k2v2, k3v1, k3v2, tau1 - d1, tau2 - d2)
-            sixth = h / 6.0
-            q1 += sixth * (v1 + 2.0 * k1v1 + 2.0 * k2v1 + k3v1)
-            q2 += sixth * (v2 + 2.0 * k1v2 + 2.0 * k2v2 + k3v2)
-            v1 += sixth * (a1 + 2.0 * b1 + 2.0 * c1 + e1)
-            v2 += sixth * (a2 + 2.0 * b2 + 2.0 * c2 + e2)
+        try:  # math's functions refuse an infinite angle: the state has diverged
+            for _ in range(self.substeps):
+                if payload:
+                    d1, d2 = torque(model, q1, q2)
+                a1, a2 = accel(q1, q2, v1, v2, tau1 - d1, tau2 - d2)
+                k1v1, k1v2 = v1 + half * a1, v2 + half * a2
+                if payload:
+                    d1, d2 = torque(model, q1 + half * v1, q2 + half * v2)
+                b1, b2 = accel(q1 + half * v1, q2 + half * v2, k1v1, k1v2, tau1 - d1, tau2 - d2)
+                k2v1, k2v2 = v1 + half * b1, v2 + half * b2
+                if payload:
+                    d1, d2 = torque(model, q1 + half * k1v1, q2 + half * k1v2)
+                c1, c2 = accel(q1 + half * k1v1, q2 + half * k1v2, k2v1, k2v2,
+                               tau1 - d1, tau2 - d2)
+                k3v1, k3v2 = v1 + h * c1, v2 + h * c2
+                if payload:
+                    d1, d2 = torque(model, q1 + h * k2v1, q2 + h * k2v2)
+                e1, e2 = accel(q1 + h * k2v1, q2 + h * k2v2, k3v1, k3v2, tau1 - d1, tau2 - d2)
+                sixth = h / 6.0
+                q1 += sixth * (v1 + 2.0 * k1v1 + 2.0 * k2v1 + k3v1)
+                q2 += sixth * (v2 + 2.0 * k1v2 + 2.0 * k2v2 + k3v2)
+                v1 += sixth * (a1 + 2.0 * b1 + 2.0 * c1 + e1)
+                v2 += sixth * (a2 + 2.0 * b2 + 2.0 * c2 + e2)
+        except (ValueError, OverflowError):
+            q1 = math.nan
+        if not math.isfinite(q1 + q2 + v1 + v2):
+            raise StateDivergedError(
+                f"the plant's state became non-finite at t = {(self.k + 1) * self.dt:.3f} s "
+                f"(q, q' = {(q1, q2, v1, v2)}; torque {(tau1, tau2)})")
         self.q1, self.q2, self.dq1, self.dq2 = q1, q2, v1, v2
         self.d1, self.d2 = d1, d2
         self.k += 1

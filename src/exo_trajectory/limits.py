@@ -58,8 +58,14 @@ class Violation:
 def check_limits(profile, limits: JointLimits, duration: float,
                  dt: float = 0.001) -> list[Violation]:
     """Every limit the profile leaves on [0, duration), sampled every dt."""
-    times = np.arange(int(round(duration / dt))) * dt
-    samples = profile.sample_many(times)
+    return sampled_limit_violations(
+        profile.sample_many(np.arange(int(round(duration / dt))) * dt), limits, dt)
+
+
+def sampled_limit_violations(samples: np.ndarray, limits: JointLimits,
+                             dt: float) -> list[Violation]:
+    """Every limit left by (N, 6) reference samples taken every dt from t = 0."""
+    times = np.arange(len(samples)) * dt
     found = []
     for i, joint in enumerate(JOINTS):
         position, velocity = samples[:, 3 * i], samples[:, 3 * i + 1]

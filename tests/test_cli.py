@@ -59,10 +59,7 @@ def test_unknown_scenario_exits_2_with_one_line():
 
 
 def test_malformed_yaml_names_the_file_and_line(config):
-    path = config / "scenarios" / "broken.yaml"
-    path.write_text("exo_plant:\n  ros__parameters:\n    substeps: [1\n")
-    _assert_one_line_error(_exo("offline", "--scenario", "broken", config=config),
-                           str(path), "line 4")
+    _assert_refused(config, "exo_plant:\n  ros__parameters:\n    substeps: [1\n", "line 4")
 
 
 def test_out_of_range_value_names_the_file_and_key(config):
@@ -76,11 +73,8 @@ def test_unknown_key_names_the_file_and_key(config):
 
 
 def test_integer_for_a_double_is_refused_as_ros_2_would(config):
-    path = config / "scenarios" / "paper_hip_disturbance.yaml"
-    path.write_text(path.read_text().replace("start_time: 2.0", "start_time: 2"))
-    _assert_one_line_error(_exo("offline", "--scenario", "paper_hip_disturbance",
-                                config=config),
-                           str(path), "exo_plant.disturbance.start_time", "decimal point")
+    _assert_refused(config, "exo_plant:\n  ros__parameters:\n    disturbance: {start_time: 2}\n",
+                    "exo_plant.disturbance.start_time", "decimal point")
 
 
 def test_unknown_node_is_refused(config):
@@ -120,10 +114,8 @@ def test_bad_switch_option_exits_2_in_one_line():
 
 
 def test_a_key_given_twice_is_refused(config):
-    path = config / "scenarios" / "paper_nominal.yaml"
-    path.write_text(path.read_text() + "exo_trajectory:\n  ros__parameters: {profile: cga_paper}\n")
-    _assert_one_line_error(_exo("offline", "--scenario", "paper_nominal", config=config),
-                           str(path), "duplicate key 'exo_trajectory'")
+    node = "exo_trajectory:\n  ros__parameters: {profile: cga_paper}\n"
+    _assert_refused(config, node + node, "duplicate key 'exo_trajectory'")
 
 
 def test_a_lookahead_shorter_than_the_clock_period_is_refused(config):

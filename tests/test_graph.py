@@ -5,6 +5,7 @@ import signal
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import pytest
 import yaml
@@ -85,6 +86,18 @@ def test_a_diverging_graph_run_ends_with_the_plants_reason(tmp_path):
     with pytest.raises(GraphError, match="exo_plant exited with status 1: .*non-finite"):
         run_graph(request)
     assert _children_of(tmp_path) == []
+
+
+def test_what_exo_run_sets_for_each_run_is_what_a_scenario_file_may_not_set():
+    from exo_bringup.orchestrator import _run_parameters
+    from exo_bringup.scenario import SET_BY_EXO_RUN
+
+    request = RunRequest(load_scenario("paper_nominal"), "pd_adrc", bag=Path("unused"))
+    run_file = {(node, key) for node, body in _run_parameters(request, 8.0).items()
+                for key in body["ros__parameters"]}
+    # the two a scenario gives as defaults, which the run's options override
+    defaults = {("exo_trajectory", "duration"), ("exo_controller", "controller_type")}
+    assert run_file - defaults == set(SET_BY_EXO_RUN)
 
 
 def test_the_bag_holds_8000_joint_states_1_ms_apart(recorded):

@@ -147,12 +147,13 @@ def test_exo_plot_draws_the_figures_of_one_bag_beside_it(report):
         _assert_a_valid_png(figure)
 
 
-@pytest.mark.parametrize("args", [("--from-bags", "--duration", "3"),
-                                  ("--study", "--duration", "3")])
-def test_a_combination_that_would_mislead_is_refused_in_one_line(args):
+@pytest.mark.parametrize("args, named", [(("--from-bags", "--duration", "3"), "--from-bags"),
+                                         (("--study", "--duration", "3"), "give --out DIR")])
+def test_a_combination_that_would_mislead_is_refused_in_one_line(args, named):
     result = _exo("paper", *args, timeout=60)
     assert result.returncode == 2 and result.stdout == ""
     assert result.stderr.startswith("exo: error: ") and result.stderr.count("\n") == 1
+    assert named in result.stderr
 
 
 def test_the_report_decides_the_range_of_motion_from_the_limits(report):

@@ -46,7 +46,7 @@ def test_the_defaults_are_a_combination_of_the_study():
 def test_a_combination_is_scored_on_all_48_printed_cells():
     outcome = study.evaluate(study.default_choice(), load_paper_tables(), duration=2.5)
     assert outcome.results is not None and len(outcome.claims) == 5
-    assert 0 <= outcome.rmse_within_2x <= 12 and 0 <= outcome.cells_within_2x <= 48
+    assert len(outcome.ratios) == 48  # every printed cell has its ratio
     other = study.evaluate(study.Choice("inertia", "paper", study.STARTS[2], "zoh",
                                         study.DISTURBANCES[0]), load_paper_tables(), duration=2.5)
     assert other.results["paper_nominal"]["pd_adrc"].joints != \

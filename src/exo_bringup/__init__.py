@@ -1,1 +1,1 @@
-"""Command line, scenarios and orchestration of exo-adrc."""
+"""Orchestration of a ROS 2 graph run: node processes, the domain lease, the bag recorder."""

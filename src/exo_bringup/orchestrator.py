@@ -32,15 +32,16 @@ from pathlib import Path
 
 import yaml
 
+from exo_common.data import package_file
 from exo_common.realtime import RT_PRIORITY_ENV, fifo_permitted
 from exo_common.ros import PARENT_PID_ENV
 from exo_common.stamps import dt_to_ns
+from exo_sim.offline import Switch, by_sample, check_switches
+from exo_sim.scenario import Scenario
 from exo_trajectory.limits import check_limits
 
 from .domain import lease_domain
-from .offline import Switch, by_sample, check_switches
 from .recorder import OPTIONAL_TOPICS
-from .scenario import Scenario
 
 NODE_MODULES = (("exo_plant", "exo_plant.node"), ("exo_trajectory", "exo_trajectory.node"),
                 ("exo_controller", "exo_controller.node"), ("exo_metrics", "exo_metrics.node"))
@@ -52,7 +53,7 @@ STALL_TIMEOUT = 30.0     # s of wall time without progress before a run is decla
 # watchdog's safe torque off comes command_timeout after the last command)
 AFTERMATH_S = 0.25
 AFTERMATH_WALL_S = 2.0
-FASTDDS_PROFILE = Path(__file__).with_name("fastdds.xml")
+FASTDDS_PROFILE = package_file("exo_bringup", "fastdds.xml")
 STOP_GRACE = 5.0         # s between SIGINT and SIGTERM, and between SIGTERM and SIGKILL
 
 

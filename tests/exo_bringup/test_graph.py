@@ -12,12 +12,12 @@ import yaml
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 
-from exo_bringup.analysis import read_series
-from exo_bringup.bag import bag_metrics
-from exo_bringup.offline import Switch, run_offline
+from exo_analysis.bag import bag_metrics
+from exo_analysis.series import read_series
 from exo_bringup.orchestrator import DEFAULT_RT_PRIORITY, GraphError, RunRequest, run_graph
-from exo_bringup.scenario import load_scenario
 from exo_common.realtime import fifo_permitted
+from exo_sim.offline import Switch, run_offline
+from exo_sim.scenario import load_scenario
 
 PAPER = ("paper_nominal", "paper_hip_disturbance", "paper_knee_disturbance")
 LAWS = ("pd_adrc", "sm_adrc")
@@ -90,7 +90,7 @@ def test_a_diverging_graph_run_ends_with_the_plants_reason(tmp_path):
 
 def test_what_exo_run_sets_for_each_run_is_what_a_scenario_file_may_not_set():
     from exo_bringup.orchestrator import _run_parameters
-    from exo_bringup.scenario import SET_BY_EXO_RUN
+    from exo_sim.scenario import SET_BY_EXO_RUN
 
     request = RunRequest(load_scenario("paper_nominal"), "pd_adrc", bag=Path("unused"))
     run_file = {(node, key) for node, body in _run_parameters(request, 8.0).items()
@@ -216,7 +216,7 @@ def test_a_realtime_switch_acts_soon_after_its_time(tmp_path):
 
 
 def test_exo_run_command_line_writes_metrics_json(tmp_path):
-    result = subprocess.run([sys.executable, "-m", "exo_bringup", "run", "--scenario",
+    result = subprocess.run([sys.executable, "-m", "exo_cli", "run", "--scenario",
                              "paper_knee_disturbance", "--duration", "3.0", "--out",
                              str(tmp_path)], capture_output=True, text=True, timeout=120)
     assert result.returncode == 0, result.stderr
@@ -236,7 +236,7 @@ def _children_of(tmp_path):
 
 def _start_exo_run(tmp_path, *extra, env=None):
     process = subprocess.Popen(
-        [sys.executable, "-m", "exo_bringup", "run", "--scenario", "paper_nominal",
+        [sys.executable, "-m", "exo_cli", "run", "--scenario", "paper_nominal",
          "--duration", "60", "--out", str(tmp_path / "out"), *extra],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
     deadline = time.monotonic() + 60
@@ -277,7 +277,7 @@ def test_a_graph_that_never_connects_ends_with_the_missing_endpoint_and_no_proce
         tmp_path, monkeypatch):
     from exo_bringup import orchestrator
 
-    hung = tuple((name, "tests.idle_node" if name == "exo_metrics" else module)
+    hung = tuple((name, "tests.exo_bringup.idle_node" if name == "exo_metrics" else module)
                  for name, module in orchestrator.NODE_MODULES)
     monkeypatch.setattr(orchestrator, "NODE_MODULES", hung)
     monkeypatch.setattr(orchestrator, "CONNECT_TIMEOUT", 5.0)
@@ -346,7 +346,7 @@ def test_a_killed_exo_run_leaves_no_node_behind(tmp_path):
 
 
 def test_two_runs_at_once_use_separate_domains_and_both_are_right(tmp_path):
-    runs = [subprocess.Popen([sys.executable, "-m", "exo_bringup", "run", "--scenario",
+    runs = [subprocess.Popen([sys.executable, "-m", "exo_cli", "run", "--scenario",
                               "paper_hip_disturbance", "--controller", law, "--duration", "3",
                               "--out", str(tmp_path / law)], stdout=subprocess.PIPE,
                              stderr=subprocess.PIPE, text=True) for law in LAWS]
@@ -410,7 +410,7 @@ def test_bad_messages_published_into_a_running_graph_are_refused_counted_and_nev
     # 20 s of sample time: the run outlasts the injection and a 1 Hz /diagnostics report
     # even at several times real time
     process = subprocess.Popen(
-        [sys.executable, "-m", "exo_bringup", "run", "--scenario", "paper_hip_disturbance",
+        [sys.executable, "-m", "exo_cli", "run", "--scenario", "paper_hip_disturbance",
          "--duration", "20", "--out", str(tmp_path), "--bag", str(tmp_path / "bag")],
         env=dict(os.environ,
                                                                ROS_DOMAIN_ID=str(domain)),

@@ -18,12 +18,16 @@ from pathlib import Path
 
 import numpy as np
 
+from exo_common.data import package_file
 from exo_common.stamps import JOINTS
+from exo_sim.results import write_metrics_json
+from exo_sim.scenario import load_scenario
 from exo_trajectory.limits import check_limits
 from exo_trajectory.profiles import CgaPaper, CgaStride
 
 from . import plots
-from .analysis import (
+from .bag import bag_metrics
+from .series import (
     STARTUP_WINDOW,
     describe_disturbance,
     disturbance_response,
@@ -32,11 +36,8 @@ from .analysis import (
     read_series,
     startup_peak,
 )
-from .bag import bag_metrics
-from .report import write_metrics_json
-from .scenario import load_scenario
 
-PAPER_TABLES = Path(__file__).with_name("data") / "paper_tables.json"
+PAPER_TABLES = package_file("exo_analysis", "data/paper_tables.json")
 LAWS = ("pd_adrc", "sm_adrc")
 PAPER_RUN = 8.0           # s, the length of the paper's runs (its CGA fit spans 0-8 s)
 RESPONSE_WINDOW = 0.5     # s after a disturbance's onset over which its effect is measured
@@ -267,7 +268,7 @@ def run_name(scenario: str, law: str) -> str:
 
 def run_all(out: Path, duration: float | None, progress=None) -> dict[tuple[str, str], Path]:
     """Every run of the study through the graph; returns the bag of each (scenario, law)."""
-    from .orchestrator import RunRequest, run_graph
+    from exo_bringup.orchestrator import RunRequest, run_graph
 
     runs = [(s, law) for s in (*PAPER.scenarios, *STRIDE.scenarios) for law in LAWS]
     bags = {}

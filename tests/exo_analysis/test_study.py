@@ -1,8 +1,8 @@
 """The interpretation study's building blocks (the full sweep is exo paper --study)."""
 import pytest
 
-from exo_bringup import study
-from exo_bringup.paper import (
+from exo_analysis import study
+from exo_analysis.paper import (
     JOINTS,
     LAW_NAMES,
     LAWS,
@@ -11,8 +11,8 @@ from exo_bringup.paper import (
     RunSummary,
     load_paper_tables,
 )
-from exo_bringup.scenario import load_scenario
 from exo_plant.model import ExoskeletonModel, PlantParams
+from exo_sim.scenario import load_scenario
 from exo_trajectory.profiles import CgaPaper
 
 

@@ -1,6 +1,6 @@
 """The numpy floor of ``exo bench``: the offline loop as a user would write it first.
 
-The same closed loop as :func:`exo_bringup.offline.run_offline` for PD-ADRC
+The same closed loop as :func:`exo_sim.offline.run_offline` for PD-ADRC
 with scalar b0 and the zoh observer, but with numpy arrays on every tick: the
 plant's M, C and G from :class:`~exo_plant.model.ExoskeletonModel`'s numpy API
 and ``np.linalg.solve`` in each RK4 stage, the two observers as one (3, 2)
@@ -16,9 +16,8 @@ import time
 import numpy as np
 
 from exo_common.stamps import JOINTS
-
-from .offline import initial_state
-from .scenario import Scenario
+from exo_sim.offline import initial_state
+from exo_sim.scenario import Scenario
 
 
 class FloorUnsupported(ValueError):

@@ -3,8 +3,8 @@ import math
 
 import pytest
 
-from exo_bringup.offline import Switch, initial_state, run_offline
-from exo_bringup.scenario import ScenarioError, load_scenario, read_parameter_file
+from exo_sim.offline import Switch, initial_state, run_offline
+from exo_sim.scenario import ScenarioError, load_scenario, read_parameter_file
 
 
 @pytest.fixture(scope="module")

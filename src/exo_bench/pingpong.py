@@ -2,7 +2,7 @@
 
 A ping-pong of a /joint_states-sized message over the graph's transport, QoS and
 Fast DDS settings, whatever the nodes do with the messages: each round trip is
-:data:`HOPS_PER_ROUND_TRIP` hops (:mod:`exo_bringup.bench` turns that into the
+:data:`HOPS_PER_ROUND_TRIP` hops (:mod:`exo_bench.suite` turns that into the
 lockstep ceiling). How both ends serve their subscription (``loop``):
 
 * ``executor``: rclpy's SingleThreadedExecutor, the way most rclpy code is written;
@@ -18,8 +18,8 @@ are then the floor of the realtime state-to-command latency, wake-ups included.
 Each measurement also times the echo process from its start until both topics
 are matched (``connect_s``), the floor of the graph's start-up.
 
-``python -m exo_bringup.pingpong [--loop LOOP]`` is the echo process;
-``python -m exo_bringup.pingpong --measure SECONDS [--loop LOOP]`` measures and
+``python -m exo_bench.pingpong [--loop LOOP]`` is the echo process;
+``python -m exo_bench.pingpong --measure SECONDS [--loop LOOP]`` measures and
 prints the figures as JSON.
 """
 from __future__ import annotations
@@ -116,12 +116,11 @@ def measure(seconds: float, loop: str = "hot_path", warmup: float = 0.5,
     from rclpy.signals import SignalHandlerOptions
     from sensor_msgs.msg import JointState
 
+    from exo_bringup.domain import lease_domain
+    from exo_bringup.orchestrator import environment, ros_environment
     from exo_common.cdr import JointStateEncoder, decode_joint_state
     from exo_common.realtime import RT_PRIORITY_ENV, fifo_thread
     from exo_common.ros import COMMAND_QOS, STATE_QOS, HotPath, hot_publisher
-
-    from .domain import lease_domain
-    from .orchestrator import environment, ros_environment
 
     if loop not in LOOPS:
         raise ValueError(f"loop: expected one of {LOOPS}, got {loop!r}")
@@ -142,7 +141,7 @@ def measure(seconds: float, loop: str = "hot_path", warmup: float = 0.5,
             if priority:
                 echo_env[RT_PRIORITY_ENV] = str(priority)
             launched = time.perf_counter()
-            child = subprocess.Popen([sys.executable, "-m", "exo_bringup.pingpong",
+            child = subprocess.Popen([sys.executable, "-m", "exo_bench.pingpong",
                                       "--loop", loop], env=echo_env,
                                      stdout=subprocess.DEVNULL, stderr=echo_log)
             rclpy.init(context=context, domain_id=lease.domain_id,

@@ -3,11 +3,11 @@ import math
 
 import pytest
 
-from exo_bringup.offline import ProfileRefused, run_offline
-from exo_bringup.scenario import load_scenario
 from exo_common.cdr import JointStateEncoder
 from exo_common.guard import MessageGuard
 from exo_controller.safety import SafetyMonitor
+from exo_sim.offline import ProfileRefused, run_offline
+from exo_sim.scenario import load_scenario
 from exo_trajectory.limits import JointLimits
 
 LIMITS = JointLimits((-0.5, -1.9), (2.0, 0.1), (6.0, 8.0))

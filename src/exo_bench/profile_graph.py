@@ -6,7 +6,7 @@ most samples, by their own time and inclusive. py-spy leaves out threads it sees
 as idle (the executor thread waiting), but not the 1 kHz loop blocked in rcl's
 wait: that shows as the wait line of ``HotPath.spin``, so waiting for the other
 process is visible. Needs py-spy (in requirements.txt) and ptrace rights (root
-here). Usage: python benchmarks/profile_graph.py [--seconds 5] [--top 12]
+here). Usage: python -m exo_bench.profile_graph [--seconds 5] [--top 12]
 """
 from __future__ import annotations
 
@@ -18,7 +18,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from soak import node_pids  # the sibling script: benchmarks/ is on sys.path when run
+from .soak import node_pids
 
 NODES = ("exo_plant", "exo_controller")
 
@@ -45,7 +45,7 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp)
         # long enough in sim time that the run outlasts the sampling at up to 10x real time
-        run = subprocess.Popen([sys.executable, "-m", "exo_bringup", "run", "--scenario",
+        run = subprocess.Popen([sys.executable, "-m", "exo_cli", "run", "--scenario",
                                 "paper_nominal", "--duration", str(10 * args.seconds + 10),
                                 "--out", str(out / "run")], stdout=subprocess.DEVNULL,
                                stderr=subprocess.DEVNULL)

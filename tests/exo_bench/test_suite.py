@@ -7,12 +7,12 @@ from pathlib import Path
 
 import pytest
 
-from exo_bringup import bench
-from exo_bringup.floors import FloorUnsupported, run_numpy_floor
-from exo_bringup.offline import run_offline
+from exo_bench import suite as bench
+from exo_bench.numpy_floor import FloorUnsupported, run_numpy_floor
 from exo_bringup.orchestrator import DEFAULT_RT_PRIORITY, GraphError
-from exo_bringup.scenario import load_scenario
 from exo_common.realtime import fifo_permitted
+from exo_sim.offline import run_offline
+from exo_sim.scenario import load_scenario
 
 
 @pytest.mark.parametrize("scenario", ["paper_nominal", "paper_knee_disturbance"])
@@ -41,7 +41,7 @@ def _spread(section):
 
 def test_quick_bench_writes_the_documented_json(tmp_path):
     out = tmp_path / "bench.json"
-    result = subprocess.run([sys.executable, "-m", "exo_bringup", "bench", "--quick", "--out",
+    result = subprocess.run([sys.executable, "-m", "exo_cli", "bench", "--quick", "--out",
                              str(out)], capture_output=True, text=True, timeout=300)
     assert result.returncode == 0, result.stderr
     document = json.loads(out.read_text())

@@ -20,8 +20,7 @@ from exo_trajectory.buffer import reference_samples
 from exo_trajectory.messages import reference_message
 from exo_trajectory.node import TrajectoryNode
 from exo_trajectory.profiles import CgaPaper
-
-from .rosutil import Graph
+from tests.rosutil import Graph
 
 DT_NS = 1_000_000
 PROFILE = CgaPaper()

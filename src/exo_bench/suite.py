@@ -1,9 +1,9 @@
 """``exo bench``: the speed figures of exo-adrc, each beside its goal and its floor.
 
 * offline: one 8 s paper run at 1 kHz (median of repeats) against the numpy
-  floor (:mod:`exo_bringup.floors`, the same loop with numpy arrays per tick);
+  floor (:mod:`exo_bench.numpy_floor`, the same loop with numpy arrays per tick);
 * ping-pong: raw publish/subscribe round trips between two processes
-  (:mod:`exo_bringup.pingpong`), rclpy's executor and the HotPath wait loop,
+  (:mod:`exo_bench.pingpong`), rclpy's executor and the HotPath wait loop,
   free-running and paced at 1 kHz; with ``try_events_executor`` also
   rclpy.experimental.EventsExecutor, in a subprocess with a hard timeout;
 * lockstep graph: real-time factor of the paper run with recording off and on,
@@ -37,15 +37,16 @@ from dataclasses import dataclass
 from importlib import metadata
 from pathlib import Path
 
-from .orchestrator import (
+from exo_bringup.orchestrator import (
     DEFAULT_RT_PRIORITY,
     GraphError,
     RunRequest,
     default_rt_priority,
     run_graph,
 )
+from exo_bringup.recorder import PER_SAMPLE_TOPICS
+
 from .pingpong import HOPS_PER_ROUND_TRIP
-from .recorder import PER_SAMPLE_TOPICS
 
 SCHEMA = "exo-bench/2"
 SCENARIO = "paper_nominal"
@@ -127,9 +128,10 @@ def machine() -> dict:
 def bench_offline(plan: Plan, say) -> dict:
     import time
 
-    from .floors import run_numpy_floor
-    from .offline import run_offline
-    from .scenario import load_scenario
+    from exo_sim.offline import run_offline
+    from exo_sim.scenario import load_scenario
+
+    from .numpy_floor import run_numpy_floor
 
     scenario = load_scenario(SCENARIO)
     run_offline(scenario, CONTROLLER)  # warm-up
@@ -150,7 +152,7 @@ def bench_offline(plan: Plan, say) -> dict:
             "run_s": _spread(walls), "run_with_setup_s": _spread(totals),
             "ticks_per_s": samples / run_s, "us_per_tick": run_s / samples * 1e6,
             "goal_run_s": GOALS["offline_run_s"], "meets_goal": run_s <= GOALS["offline_run_s"],
-            "floor": {"name": "numpy arrays per tick (exo_bringup.floors)",
+            "floor": {"name": "numpy arrays per tick (exo_bench.numpy_floor)",
                       "repeats": plan.floor_repeats, "run_s": _spread(floor_walls),
                       "ticks_per_s": samples / floor_s},
             "speedup_over_floor": floor_s / run_s}
@@ -203,7 +205,7 @@ def bench_events_executor(plan: Plan, say) -> dict:
     """The free-running ping-pong with rclpy.experimental.EventsExecutor at both ends."""
     timeout = plan.pingpong_seconds + EVENTS_EXECUTOR_SLACK
     result = measure_in_subprocess(
-        [sys.executable, "-m", "exo_bringup.pingpong", "--measure", str(plan.pingpong_seconds),
+        [sys.executable, "-m", "exo_bench.pingpong", "--measure", str(plan.pingpong_seconds),
          "--loop", "events_executor"], timeout)
     rate = (f", {result['round_trips_per_s']:,.0f} round trips/s"
             if "round_trips_per_s" in result else "")
@@ -214,7 +216,7 @@ def bench_events_executor(plan: Plan, say) -> dict:
 def bench_graph(plan: Plan, pingpong: dict, fifo_priority: int, say,
                 workdir: Path) -> tuple[dict, dict, dict]:
     """(lockstep, startup, realtime) sections; the SCHED_FIFO runs with ``fifo_priority``."""
-    from .scenario import load_scenario
+    from exo_sim.scenario import load_scenario
 
     scenario = load_scenario(SCENARIO)
     samples_per_s = 1.0 / scenario.plant.dt

@@ -10,13 +10,13 @@ import signal
 import sys
 from pathlib import Path
 
+from exo_common.data import config_dir
 from exo_controller.adrc import CONTROLLER_TYPES
 from exo_controller.errors import DivergenceError
 from exo_plant.simulator import StateDivergedError
-
-from .offline import ProfileRefused, Switch, run_offline
-from .report import metrics_table, write_metrics_json
-from .scenario import ScenarioError, config_dir, describe, list_scenarios, load_scenario
+from exo_sim.offline import ProfileRefused, Switch, run_offline
+from exo_sim.results import metrics_table, write_metrics_json
+from exo_sim.scenario import ScenarioError, describe, list_scenarios, load_scenario
 
 USAGE_ERROR = 2
 
@@ -198,8 +198,8 @@ def _offline(args) -> int:
 
 
 def _run(args) -> int:
-    from .domain import DomainError
-    from .orchestrator import GraphError, RunRequest, run_graph
+    from exo_bringup.domain import DomainError
+    from exo_bringup.orchestrator import GraphError, RunRequest, run_graph
 
     scenario = _load(args)
     law = args.controller or scenario.controller.controller_type
@@ -260,7 +260,7 @@ def _run(args) -> int:
 
 
 def _bag_metrics(args) -> int:
-    from .bag import BagError, bag_metrics
+    from exo_analysis.bag import BagError, bag_metrics
 
     try:
         summary = bag_metrics(args.bag)
@@ -275,9 +275,9 @@ def _bag_metrics(args) -> int:
 
 
 def _paper(args) -> int:
-    from . import paper
-    from .domain import DomainError
-    from .orchestrator import GraphError
+    from exo_analysis import paper
+    from exo_bringup.domain import DomainError
+    from exo_bringup.orchestrator import GraphError
 
     if args.from_bags and args.study:
         raise UsageError("--from-bags: not with --study (the study runs the offline engine, "
@@ -293,7 +293,7 @@ def _paper(args) -> int:
                              f"act from {onset:g} s and their effect is measured over "
                              f"{paper.RESPONSE_WINDOW:g} s), got {args.duration:g}")
     if args.study:
-        from . import study
+        from exo_analysis import study
 
         full = load_scenario("paper_nominal").trajectory.duration
         if args.out is None and args.duration not in (None, full):
@@ -333,9 +333,9 @@ def _paper(args) -> int:
 
 
 def _plot(args) -> int:
-    from . import plots
-    from .analysis import read_series
-    from .bag import BagError
+    from exo_analysis import plots
+    from exo_analysis.bag import BagError
+    from exo_analysis.series import read_series
 
     try:
         series = read_series(args.bag)
@@ -359,10 +359,10 @@ def _scenarios(_args) -> int:
 
 
 def _bench(args) -> int:
-    from . import bench
-    from .domain import DomainError
-    from .orchestrator import GraphError
-    from .pingpong import PingPongError
+    from exo_bench import suite as bench
+    from exo_bench.pingpong import PingPongError
+    from exo_bringup.domain import DomainError
+    from exo_bringup.orchestrator import GraphError
 
     try:
         return bench.main(args.quick, args.out, args.try_events_executor)

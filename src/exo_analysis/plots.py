@@ -1,6 +1,6 @@
 """Figures of recorded runs (matplotlib, Agg backend: no display needed).
 
-Every function takes :class:`~exo_bringup.analysis.RunSeries` and writes one PNG.
+Every function takes :class:`~exo_analysis.series.RunSeries` and writes one PNG.
 """
 from __future__ import annotations
 
@@ -14,7 +14,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 
 from exo_common.stamps import JOINTS  # noqa: E402 (after matplotlib.use)
 
-from .analysis import describe_disturbance  # noqa: E402
+from .series import describe_disturbance  # noqa: E402
 
 LABELS = {"pd_adrc": "PD-ADRC", "sm_adrc": "SM-ADRC"}
 STYLES = {"pd_adrc": dict(color="tab:blue", lw=1.0), "sm_adrc": dict(color="tab:red", lw=1.0)}

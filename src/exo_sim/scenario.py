@@ -14,13 +14,13 @@ A scenario file's first comment line ``# description: ...`` is what
 """
 from __future__ import annotations
 
-import os
 import re
 from dataclasses import dataclass
 from pathlib import Path
 
 import yaml
 
+from exo_common.data import config_dir
 from exo_common.params import ParameterError, resolve
 from exo_controller.adrc import ControllerConfig
 from exo_controller.params import CONTROLLER_NODE_PARAM_SPECS
@@ -81,12 +81,6 @@ _UniqueKeyLoader.add_implicit_resolver(
 
 class ScenarioError(ValueError):
     """A scenario is unknown or one of its files is malformed; one line, names file and key."""
-
-
-def config_dir() -> Path:
-    """``$EXO_CONFIG_DIR``, else the repository's config/ next to src/."""
-    env = os.environ.get("EXO_CONFIG_DIR")
-    return Path(env) if env else Path(__file__).resolve().parents[2] / "config"
 
 
 def scenario_files(name: str, directory: Path | None = None) -> list[Path]:

@@ -9,15 +9,15 @@ import numpy as np
 import pytest
 from matplotlib.image import imread
 
-from exo_bringup import paper
-from exo_bringup.paper import DisturbanceEffect, Finding, RunSummary, verdicts
-from exo_bringup.scenario import load_scenario
+from exo_analysis import paper
+from exo_analysis.paper import DisturbanceEffect, Finding, RunSummary, verdicts
+from exo_sim.scenario import load_scenario
 from exo_trajectory.limits import JointLimits
 from exo_trajectory.profiles import CgaPaper
 
 
 def _exo(*args, timeout=600):
-    return subprocess.run([sys.executable, "-m", "exo_bringup", *args], capture_output=True,
+    return subprocess.run([sys.executable, "-m", "exo_cli", *args], capture_output=True,
                           text=True, timeout=timeout)
 
 

@@ -6,7 +6,7 @@ schedule (achieved rate over the first and last tenth, gap p99, missed and
 watchdog ticks) and whether the metrics node and the bag lost samples. Then it
 checks them (see :func:`checks`), prints each check's outcome and exits 1 with
 one line per failed check.
-Usage: python benchmarks/soak.py [--duration 600] [--warmup 30] [--rt-priority N]
+Usage: python -m exo_bench.soak [--duration 600] [--warmup 30] [--rt-priority N]
 """
 from __future__ import annotations
 
@@ -19,10 +19,10 @@ import threading
 import time
 from pathlib import Path
 
-from exo_bringup.cli import parse_rt_priority
 from exo_bringup.orchestrator import RunRequest, run_graph
 from exo_bringup.recorder import PER_SAMPLE_TOPICS
-from exo_bringup.scenario import load_scenario
+from exo_cli.main import parse_rt_priority
+from exo_sim.scenario import load_scenario
 
 NODES = ("exo_plant", "exo_trajectory", "exo_controller", "exo_metrics")
 ORCHESTRATOR = "orchestrator (this process, with the recorder)"

@@ -19,9 +19,10 @@ import numpy as np
 
 from exo_controller.errors import DivergenceError
 from exo_plant.model import ExoskeletonModel, PlantParams
+from exo_sim.offline import run_offline
+from exo_sim.scenario import load_scenario
 from exo_trajectory.profiles import CgaPaper
 
-from .offline import run_offline
 from .paper import (
     JOINTS,
     LAW_NAMES,
@@ -35,9 +36,9 @@ from .paper import (
     run_summary,
     verdicts,
 )
-from .scenario import load_scenario
 
-DOCUMENT = Path(__file__).resolve().parents[2] / "docs" / "reproduction.md"  # the project's
+# the project's study, when exo paper --study runs in the checkout
+DOCUMENT = Path("docs") / "reproduction.md"
 TOP = 3  # best-ranked combinations whose matched cells the document names
 
 B0_CHOICES = ("1/M_ii(q0)", "(M^-1)_ii(q0)", "inertia")

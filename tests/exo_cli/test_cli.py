@@ -8,9 +8,9 @@ from pathlib import Path
 
 import pytest
 
-from exo_bringup.scenario import config_dir, load_scenario
+from exo_sim.scenario import config_dir, load_scenario
 
-EXO = [sys.executable, "-m", "exo_bringup"]
+EXO = [sys.executable, "-m", "exo_cli"]
 
 
 def _exo(*args, config=None, cwd=None):

@@ -1,0 +1,1 @@
+"""The paper report, the interpretation study, run series, plots and bag readers."""

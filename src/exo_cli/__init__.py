@@ -1,0 +1,1 @@
+"""``exo``: the command line, a thin dispatcher over the packages."""

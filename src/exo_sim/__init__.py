@@ -1,0 +1,1 @@
+"""Scenarios and the offline closed-loop engine, without ROS."""

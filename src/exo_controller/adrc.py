@@ -51,7 +51,9 @@ def _pair(name, default, description, low=0.0, low_open=True, high=1e9, read_onl
 GAIN_PARAM_SPECS = (
     ParamSpec("b0_mode", "string", "scalar", "how v becomes torque", choices=B0_MODES,
               read_only=True),
-    _pair("b0", [1.0, 1.0], "[hip, knee] input gain b0 of y'' = f + b0 u, "
+    # 1/M_ii at the reference's q(0), textbook model: the interpretation study's choice
+    # (docs/reproduction.md)
+    _pair("b0", [0.313262, 3.495754], "[hip, knee] input gain b0 of y'' = f + b0 u, "
           "rad/s^2 per N m (scalar mode)"),
     _pair("eso.bandwidth", [98.0, 98.0], "[hip, knee] observer bandwidth w0, rad/s"),
     ParamSpec("eso.discretization", "string", "zoh", "zoh (current observer) or euler",
@@ -81,41 +83,51 @@ CONTROLLER_PARAM_SPECS = (
 ) + GAIN_PARAM_SPECS + NOMINAL_MODEL_PARAM_SPECS
 
 
+# AdrcGains field -> parameter name (the name every message uses)
+GAIN_PARAMETERS = {"b0_mode": "b0_mode", "b0": "b0", "eso_bandwidth": "eso.bandwidth",
+                   "eso_discretization": "eso.discretization", "kp": "pd.kp", "kd": "pd.kd",
+                   "sm_K": "sm.K", "sm_c": "sm.c", "sm_switching": "sm.switching",
+                   "sm_boundary_layer": "sm.boundary_layer", "torque_limit": "torque_limit"}
+
+
+def _gain_fields(resolved: dict) -> dict:
+    """AdrcGains' fields from resolved gain parameters (a list becomes a tuple)."""
+    return {field: tuple(resolved[name]) if isinstance(resolved[name], list)
+            else resolved[name] for field, name in GAIN_PARAMETERS.items()}
+
+
+_DEFAULT = _gain_fields(resolve(GAIN_PARAM_SPECS, {}))
+
+
 @dataclass(frozen=True)
 class AdrcGains:
-    """Every tuning value of the controller, [hip, knee] where per joint."""
+    """Every tuning value of the controller, [hip, knee] where per joint; the defaults
+    are GAIN_PARAM_SPECS'."""
 
-    b0_mode: str = "scalar"
-    b0: tuple[float, float] = (1.0, 1.0)
-    eso_bandwidth: tuple[float, float] = (98.0, 98.0)
-    eso_discretization: str = "zoh"
-    kp: tuple[float, float] = (600.0, 600.0)
-    kd: tuple[float, float] = (49.0, 49.0)
-    sm_K: tuple[float, float] = (20.0, 100.0)
-    sm_c: tuple[float, float] = (0.1, 0.01)
-    sm_switching: str = "sign"
-    sm_boundary_layer: tuple[float, float] = (1.0, 1.0)
-    torque_limit: tuple[float, float] = (500.0, 500.0)
-
-    # field -> parameter name (the name every message uses)
-    _PARAMS = {"b0_mode": "b0_mode", "b0": "b0", "eso_bandwidth": "eso.bandwidth",
-               "eso_discretization": "eso.discretization", "kp": "pd.kp", "kd": "pd.kd",
-               "sm_K": "sm.K", "sm_c": "sm.c", "sm_switching": "sm.switching",
-               "sm_boundary_layer": "sm.boundary_layer", "torque_limit": "torque_limit"}
+    b0_mode: str = _DEFAULT["b0_mode"]
+    b0: tuple[float, float] = _DEFAULT["b0"]
+    eso_bandwidth: tuple[float, float] = _DEFAULT["eso_bandwidth"]
+    eso_discretization: str = _DEFAULT["eso_discretization"]
+    kp: tuple[float, float] = _DEFAULT["kp"]
+    kd: tuple[float, float] = _DEFAULT["kd"]
+    sm_K: tuple[float, float] = _DEFAULT["sm_K"]
+    sm_c: tuple[float, float] = _DEFAULT["sm_c"]
+    sm_switching: str = _DEFAULT["sm_switching"]
+    sm_boundary_layer: tuple[float, float] = _DEFAULT["sm_boundary_layer"]
+    torque_limit: tuple[float, float] = _DEFAULT["torque_limit"]
 
     def validate(self) -> "AdrcGains":
         """Raise ParameterError naming the first invalid gain; return self."""
         specs = {s.name: s for s in GAIN_PARAM_SPECS}
         for field in fields(self):
             value = getattr(self, field.name)
-            specs[self._PARAMS[field.name]].validate(
+            specs[GAIN_PARAMETERS[field.name]].validate(
                 list(value) if isinstance(value, tuple) else value)
         return self
 
     @classmethod
     def from_resolved(cls, r: dict) -> "AdrcGains":
-        return cls(**{f: tuple(r[p]) if isinstance(r[p], list) else r[p]
-                      for f, p in cls._PARAMS.items()})
+        return cls(**_gain_fields(r))
 
 
 @dataclass(frozen=True)
@@ -185,7 +197,7 @@ class AdrcController:
         that makes an Euler observer unstable at the controller's period, or a
         read-only one (``b0_mode``, ``eso.discretization``, ``torque_limit``).
         """
-        fields_by_param = {p: f for f, p in AdrcGains._PARAMS.items()}
+        fields_by_param = {p: f for f, p in GAIN_PARAMETERS.items()}
         if parameter in READ_ONLY_GAINS or parameter not in fields_by_param:
             raise ParameterError(parameter, "cannot be changed while running")
         field = fields_by_param[parameter]

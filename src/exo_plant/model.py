@@ -32,21 +32,47 @@ from exo_common.params import ParameterError, ParamSpec
 
 VARIANTS = ("paper", "textbook")
 
+# The one source of the model's defaults: Table I, and the textbook variant (the project's
+# choice, docs/reproduction.md). The model is structure: read_only, as a parameter the
+# running plant ignored would lie.
+_LENGTH = dict(type="double", low=0.0, low_open=True, high=10.0, read_only=True)
+_MASS = dict(type="double", low=0.0, low_open=True, high=1000.0, read_only=True)
+_INERTIA = dict(type="double", low=0.0, low_open=True, high=100.0, read_only=True)
+MODEL_PARAM_SPECS = (
+    ParamSpec("model.variant", "string", "textbook",
+              "paper: Eq. 3-5 as printed; textbook: the two typos fixed",
+              choices=VARIANTS, read_only=True),
+    ParamSpec("model.L1", default=0.54, description="thigh length, m", **_LENGTH),
+    ParamSpec("model.L2", default=0.48, description="shank length, m", **_LENGTH),
+    ParamSpec("model.r1", default=0.2338, description="hip to thigh centre of mass, m",
+              **_LENGTH),
+    ParamSpec("model.r2", default=0.241, description="knee to shank centre of mass, m",
+              **_LENGTH),
+    ParamSpec("model.m1", default=8.0, description="thigh mass, kg", **_MASS),
+    ParamSpec("model.m2", default=3.72, description="shank mass, kg", **_MASS),
+    ParamSpec("model.I1", default=0.42, description="thigh inertia, kg m^2", **_INERTIA),
+    ParamSpec("model.I2", default=0.07, description="shank inertia, kg m^2", **_INERTIA),
+    ParamSpec("model.g", "double", 9.8, "gravity, m/s^2", low=0.0, high=100.0,
+              read_only=True),
+)
+_DEFAULT = {spec.name.removeprefix("model."): spec.default for spec in MODEL_PARAM_SPECS}
+
 
 @dataclass(frozen=True)
 class PlantParams:
-    """Physical parameters; the defaults are the paper's Table I."""
+    """Physical parameters; the defaults (MODEL_PARAM_SPECS) are the paper's Table I and
+    the ``textbook`` variant."""
 
-    L1: float = 0.54      # thigh (hip link) length, m
-    L2: float = 0.48      # shank (knee link) length, m
-    r1: float = 0.2338    # hip joint to thigh centre of mass, m
-    r2: float = 0.241     # knee joint to shank centre of mass, m
-    m1: float = 8.0       # thigh mass, kg
-    m2: float = 3.72      # shank mass, kg
-    I1: float = 0.42      # thigh inertia about its centre of mass, kg m^2
-    I2: float = 0.07      # shank inertia about its centre of mass, kg m^2
-    g: float = 9.8        # gravity, m/s^2
-    variant: str = "paper"
+    L1: float = _DEFAULT["L1"]          # thigh (hip link) length, m
+    L2: float = _DEFAULT["L2"]          # shank (knee link) length, m
+    r1: float = _DEFAULT["r1"]          # hip joint to thigh centre of mass, m
+    r2: float = _DEFAULT["r2"]          # knee joint to shank centre of mass, m
+    m1: float = _DEFAULT["m1"]          # thigh mass, kg
+    m2: float = _DEFAULT["m2"]          # shank mass, kg
+    I1: float = _DEFAULT["I1"]          # thigh inertia about its centre of mass, kg m^2
+    I2: float = _DEFAULT["I2"]          # shank inertia about its centre of mass, kg m^2
+    g: float = _DEFAULT["g"]            # gravity, m/s^2
+    variant: str = _DEFAULT["variant"]  # paper (Eq. 3-5 as printed) or textbook
 
     def __post_init__(self):
         self.validate()
@@ -76,28 +102,6 @@ class PlantParams:
         if not isinstance(values, dict):
             raise ParameterError(path, "expected a mapping of model parameters")
         return cls.from_dict(values)
-
-# The model is structure: read_only, as a parameter the running plant ignored would lie.
-_LENGTH = dict(type="double", low=0.0, low_open=True, high=10.0, read_only=True)
-_MASS = dict(type="double", low=0.0, low_open=True, high=1000.0, read_only=True)
-_INERTIA = dict(type="double", low=0.0, low_open=True, high=100.0, read_only=True)
-MODEL_PARAM_SPECS = (
-    ParamSpec("model.variant", "string", "paper",
-              "paper: Eq. 3-5 as printed; textbook: the two typos fixed",
-              choices=VARIANTS, read_only=True),
-    ParamSpec("model.L1", default=0.54, description="thigh length, m", **_LENGTH),
-    ParamSpec("model.L2", default=0.48, description="shank length, m", **_LENGTH),
-    ParamSpec("model.r1", default=0.2338, description="hip to thigh centre of mass, m",
-              **_LENGTH),
-    ParamSpec("model.r2", default=0.241, description="knee to shank centre of mass, m",
-              **_LENGTH),
-    ParamSpec("model.m1", default=8.0, description="thigh mass, kg", **_MASS),
-    ParamSpec("model.m2", default=3.72, description="shank mass, kg", **_MASS),
-    ParamSpec("model.I1", default=0.42, description="thigh inertia, kg m^2", **_INERTIA),
-    ParamSpec("model.I2", default=0.07, description="shank inertia, kg m^2", **_INERTIA),
-    ParamSpec("model.g", "double", 9.8, "gravity, m/s^2", low=0.0, high=100.0,
-              read_only=True),
-)
 
 
 def params_from_resolved(resolved: dict) -> PlantParams:

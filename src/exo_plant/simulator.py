@@ -17,6 +17,20 @@ from exo_common.stamps import JOINTS
 from .model import MODEL_PARAM_SPECS, ExoskeletonModel, params_from_resolved
 
 DISTURBANCE_TYPES = ("none", "step_torque", "payload")
+DISTURBANCE_PARAM_SPECS = (
+    ParamSpec("disturbance.type", "string", "none",
+              "none, step_torque (N m) or payload (kg at the link's end)",
+              choices=DISTURBANCE_TYPES, read_only=True),
+    ParamSpec("disturbance.joint", "string", "hip", "joint the disturbance acts on",
+              choices=JOINTS, read_only=True),
+    ParamSpec("disturbance.start_time", "double", 2.0, "s", low=0.0, high=1e6,
+              read_only=True),
+    ParamSpec("disturbance.magnitude", "double", 0.5,
+              "N m for step_torque, kg for payload", low=-1000.0, high=1000.0,
+              read_only=True),
+)
+_DEFAULT = {spec.name.removeprefix("disturbance."): spec.default
+            for spec in DISTURBANCE_PARAM_SPECS}
 
 
 class StateDivergedError(ArithmeticError):
@@ -31,12 +45,13 @@ class Disturbance:
     ``payload``: a point mass ``magnitude`` (kg) at the far end of the joint's
     link; d is its gravity torque, the gradient of its potential energy
     ``-m g y_end(q)`` (hip: the thigh's end at L1; knee: the shank's end at L2).
+    The defaults are DISTURBANCE_PARAM_SPECS' (none).
     """
 
-    type: str = "none"
-    joint: str = "hip"
-    start_time: float = 0.0
-    magnitude: float = 0.0
+    type: str = _DEFAULT["type"]
+    joint: str = _DEFAULT["joint"]
+    start_time: float = _DEFAULT["start_time"]
+    magnitude: float = _DEFAULT["magnitude"]
 
     def __post_init__(self):
         if self.type not in DISTURBANCE_TYPES:
@@ -84,17 +99,7 @@ PLANT_PARAM_SPECS = MODEL_PARAM_SPECS + (
     ParamSpec("initial_velocity", "double_array", [0.0, 0.0],
               "[hip, knee] rad/s, used when initial_state is explicit",
               low=-50.0, high=50.0, length=2, read_only=True),
-    ParamSpec("disturbance.type", "string", "none",
-              "none, step_torque (N m) or payload (kg at the link's end)",
-              choices=DISTURBANCE_TYPES, read_only=True),
-    ParamSpec("disturbance.joint", "string", "hip", "joint the disturbance acts on",
-              choices=JOINTS, read_only=True),
-    ParamSpec("disturbance.start_time", "double", 2.0, "s", low=0.0, high=1e6,
-              read_only=True),
-    ParamSpec("disturbance.magnitude", "double", 0.5,
-              "N m for step_torque, kg for payload", low=-1000.0, high=1000.0,
-              read_only=True),
-)
+) + DISTURBANCE_PARAM_SPECS
 
 
 @dataclass(frozen=True)

@@ -9,16 +9,15 @@ from exo_common.params import ParamSpec, period_spec, resolve
 from .limits import JointLimits
 from .profiles import PROFILES, make_profile
 
-_DEG = math.pi / 180.0
 # Joint limits, shared by the trajectory node (which refuses a profile that leaves
 # them) and the controller (whose safety monitor latches when the leg leaves them).
-# Defaults: hip -30..115 deg, knee -110..+5 deg (knee flexion negative here), speeds
-# 6 / 8 rad/s; docs/safety.md gives their sources.
+# Defaults: hip -30..115 deg, knee -110..+5 deg (knee flexion negative here) to four
+# decimals of a radian, speeds 6 / 8 rad/s; docs/safety.md gives their sources.
 LIMIT_PARAM_SPECS = (
-    ParamSpec("limits.position_min", "double_array", [-30 * _DEG, -110 * _DEG],
+    ParamSpec("limits.position_min", "double_array", [-0.5236, -1.9199],
               "[hip, knee] lowest joint angle, rad", low=-2 * math.pi, high=2 * math.pi,
               length=2, read_only=True),
-    ParamSpec("limits.position_max", "double_array", [115 * _DEG, 5 * _DEG],
+    ParamSpec("limits.position_max", "double_array", [2.0071, 0.0873],
               "[hip, knee] highest joint angle, rad", low=-2 * math.pi, high=2 * math.pi,
               length=2, read_only=True),
     ParamSpec("limits.velocity_max", "double_array", [6.0, 8.0],

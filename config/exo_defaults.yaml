@@ -1,4 +1,6 @@
 # Defaults of every node. A scenario file in scenarios/ overrides what it changes.
+# Each value equals its schema's default (the ParamSpec tuples in src/exo_*/; a test
+# checks every key), so a node started without this file runs the same values.
 # Standard ROS 2 parameter files: usable with --ros-args --params-file by any ROS 2 tool.
 # Doubles are written with a decimal point: ROS 2 reads 2 as an integer.
 /**:

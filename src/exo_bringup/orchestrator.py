@@ -3,7 +3,8 @@
 1. Lease a ROS_DOMAIN_ID (the environment's, else a free one) and use
    localhost-only discovery, so parallel runs never mix.
 2. Start exo_plant, exo_trajectory, exo_controller and exo_metrics, each with
-   ``--ros-args --params-file`` for the scenario's files and one generated file
+   ``--ros-args --params-file`` for the scenario's files (the defaults, the
+   scenario's, then the user's ``--params-file`` ones) and one generated file
    of this run's settings (mode, duration, controller, use_sim_time).
 3. Wait until every publisher/subscriber pair of the graph is there, then call
    ``/exo_plant/start``.

@@ -46,6 +46,16 @@ def parse_rt_priority(text: str) -> int:
     return int(text)
 
 
+PARAMS_FILE_HELP = ("a standard ROS 2 parameter file layered last, after the scenario's "
+                    "files, as --ros-args --params-file does, and validated as they are "
+                    "(repeatable: a later file wins)")
+
+
+def _add_params_file(command: argparse.ArgumentParser, help: str = PARAMS_FILE_HELP) -> None:
+    command.add_argument("--params-file", type=Path, action="append", default=[],
+                         metavar="FILE", help=help)
+
+
 def _parser() -> argparse.ArgumentParser:
     parser = _Parser(
         prog="exo", description="Observer-based (ADRC) control of a 2-DOF exoskeleton.")
@@ -63,6 +73,7 @@ def _parser() -> argparse.ArgumentParser:
                          help="seconds to simulate (default: the scenario's)")
     offline.add_argument("--switch", type=_switch, action="append", default=[],
                          metavar="T=C", help="switch to controller C at time T (repeatable)")
+    _add_params_file(offline)
     offline.add_argument("--out", type=Path, metavar="DIR",
                          help="output directory (default: results/offline/SCENARIO_CONTROLLER)")
 
@@ -81,6 +92,8 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--switch", type=_switch, action="append", default=[], metavar="T=C",
                      help="set controller_type to C when the plant's clock reaches T "
                           "(repeatable)")
+    _add_params_file(run, PARAMS_FILE_HELP + "; each node process gets it after the "
+                     "scenario's files")
     run.add_argument("--bag", type=Path, metavar="DIR",
                      help="record the run into a rosbag2 bag (MCAP) at DIR")
     run.add_argument("--rt-priority", type=parse_rt_priority, metavar="N",
@@ -109,6 +122,8 @@ def _parser() -> argparse.ArgumentParser:
     paper.add_argument("--duration", type=float, metavar="T",
                        help="seconds per run (default: the scenarios', 8 s); not with "
                             "--from-bags")
+    _add_params_file(paper, PARAMS_FILE_HELP + ", on every run of the study; not with "
+                     "--from-bags, and with --study only with --out")
     paper.add_argument("--from-bags", action="store_true",
                        help="do not run: regenerate report.md and the figures from OUT/bags")
     paper.add_argument("--study", action="store_true",
@@ -150,7 +165,7 @@ def _load(args):
     overrides = None
     if getattr(args, "duration", None) is not None:
         overrides = {"exo_trajectory": {"duration": args.duration}}
-    return load_scenario(args.scenario, overrides)
+    return load_scenario(args.scenario, overrides, params_files=tuple(args.params_file))
 
 
 def _print_events(document: dict) -> None:
@@ -284,9 +299,14 @@ def _paper(args) -> int:
                          "it reads no bags)")
     if args.from_bags and args.duration is not None:
         raise UsageError("--from-bags: not with --duration (the bags' runs fix the duration)")
+    params_files = tuple(args.params_file)
+    if args.from_bags and params_files:
+        raise UsageError("--from-bags: not with --params-file (the bags' runs fix the "
+                         "parameters)")
     if args.duration is not None:
-        load_scenario("paper_nominal", {"exo_trajectory": {"duration": args.duration}})
-        onset = paper.latest_disturbance_start()
+        load_scenario("paper_nominal", {"exo_trajectory": {"duration": args.duration}},
+                      params_files=params_files)
+        onset = paper.latest_disturbance_start(params_files)
         shortest = onset + paper.RESPONSE_WINDOW
         if args.duration < shortest:
             raise UsageError(f"--duration: expected at least {shortest:g} s (the disturbances "
@@ -295,14 +315,19 @@ def _paper(args) -> int:
     if args.study:
         from exo_analysis import study
 
-        full = load_scenario("paper_nominal").trajectory.duration
+        full = load_scenario("paper_nominal", params_files=params_files).trajectory.duration
         if args.out is None and args.duration not in (None, full):
             raise UsageError(f"--duration {args.duration:g} with --study: the project's "
                              f"{study.DOCUMENT.name} is the {full:g} s study; give --out DIR")
+        if args.out is None and params_files:
+            raise UsageError("--params-file with --study: the project's "
+                             f"{study.DOCUMENT.name} is the study of the shipped parameters; "
+                             "give --out DIR")
         path = study.DOCUMENT if args.out is None else args.out / study.DOCUMENT.name
         outcomes = study.sweep(study.all_choices(), args.duration,
-                               progress=lambda line: print(line, flush=True))
-        print(f"wrote {study.write_study(path, outcomes, args.duration)}")
+                               progress=lambda line: print(line, flush=True),
+                               params_files=params_files)
+        print(f"wrote {study.write_study(path, outcomes, args.duration, params_files)}")
         return 0
 
     def progress(number, total, name, document):
@@ -315,16 +340,16 @@ def _paper(args) -> int:
     out = args.out or Path("results") / "paper"
     try:
         bags = (paper.recorded_bags(out) if args.from_bags
-                else paper.run_all(out, args.duration, progress))
+                else paper.run_all(out, args.duration, progress, params_files))
     except FileNotFoundError as err:
         raise UsageError(str(err)) from None
     except (GraphError, DomainError, paper.IncompleteBag) as err:
         print(f"exo: error: {err}", file=sys.stderr)
         return 1
     results, series = paper.summarise(bags)
-    limits = load_scenario("paper_nominal").trajectory.limits
+    limits = load_scenario("paper_nominal", params_files=params_files).trajectory.limits
     tables = paper.load_paper_tables()
-    report = paper.write_report(out, results, series, tables, limits)
+    report = paper.write_report(out, results, series, tables, limits, params_files)
     for label, scenarios in (("claim", paper.PAPER), ("stride (our extension)", paper.STRIDE)):
         for verdict in paper.verdicts(results, tables["claims"], scenarios):
             print(f"{label}: {verdict.claim}: {verdict.finding.value}")

@@ -1,9 +1,10 @@
 """Scenarios: ROS 2 parameter files in config/, loaded and validated.
 
 A scenario ``S`` is ``config/exo_defaults.yaml`` followed by
-``config/scenarios/S.yaml``; later files override earlier ones, key by key, as
-``--ros-args --params-file a.yaml --params-file b.yaml`` does. Each file is a
-standard ROS 2 parameter file::
+``config/scenarios/S.yaml`` and then the user's parameter files (``--params-file``);
+later files override earlier ones, key by key, as
+``--ros-args --params-file a.yaml --params-file b.yaml`` does, and every file is
+validated the same way. Each file is a standard ROS 2 parameter file::
 
     exo_controller:            # node name (or /** for every node)
       ros__parameters:
@@ -42,7 +43,7 @@ NODE_SPECS = {
 WILDCARD = "/**"
 # Parameters every rclpy node declares itself.
 ROS_BUILTIN_PARAMS = ("use_sim_time",)
-# Set by `exo run` for each run (its generated parameter file): a scenario file's value
+# Set by `exo run` for each run (its generated parameter file): a parameter file's value
 # would be silently overridden, so it is refused with what sets it instead.
 SET_BY_EXO_RUN = {
     ("exo_plant", "mode"): "--mode",
@@ -150,26 +151,13 @@ def read_parameter_file(path: Path) -> dict[str, dict[str, object]]:
     return nodes
 
 
-@dataclass(frozen=True)
-class Scenario:
-    """A validated scenario: per-node parameters and the cores' configurations."""
+def layer_parameter_files(files) -> tuple[dict, dict]:
+    """The parameter files layered in order, as ``--ros-args --params-file`` does:
+    ({node: {dotted.name: value}}, {(node, name): the file it came from}).
 
-    name: str
-    files: tuple[Path, ...]
-    parameters: dict[str, dict[str, object]]   # node -> resolved parameters
-    plant: PlantConfig
-    trajectory: TrajectoryConfig
-    controller: ControllerConfig
-    metrics: dict[str, object]
-    # node -> {name: value} given to load_scenario on top of the files: a graph run
-    # passes them to the nodes in its generated parameter file
-    overrides: dict[str, dict[str, object]]
-
-
-def load_scenario(name: str, overrides: dict[str, dict[str, object]] | None = None,
-                  directory: Path | None = None) -> Scenario:
-    """Read, merge and validate scenario ``name``; ``overrides`` win over the files."""
-    files = scenario_files(name, directory)
+    A key no node has, or one that ``exo run`` sets for each run, is refused
+    (ScenarioError naming the file and the key); values are validated later, by
+    the nodes' schemas."""
     merged: dict[str, dict[str, object]] = {n: {} for n in NODE_SPECS}
     origin: dict[tuple[str, str], str] = {}
     for path in files:
@@ -185,9 +173,38 @@ def load_scenario(name: str, overrides: dict[str, dict[str, object]] | None = No
                     if (target, key) in SET_BY_EXO_RUN:
                         raise ScenarioError(f"{path}: {target}.{key}: set for each run by "
                                             f"{SET_BY_EXO_RUN[(target, key)]}, not by a "
-                                            "scenario file")
+                                            "parameter file")
                     merged[target][key] = value
                     origin[(target, key)] = str(path)
+    return merged, origin
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A validated scenario: per-node parameters and the cores' configurations."""
+
+    name: str
+    # the parameter files layered in order: the defaults, the scenario's, then the
+    # --params-file ones; a graph run gives every node these, in this order
+    files: tuple[Path, ...]
+    parameters: dict[str, dict[str, object]]   # node -> resolved parameters
+    plant: PlantConfig
+    trajectory: TrajectoryConfig
+    controller: ControllerConfig
+    metrics: dict[str, object]
+    # node -> {name: value} given to load_scenario on top of the files: a graph run
+    # passes them to the nodes in its generated parameter file
+    overrides: dict[str, dict[str, object]]
+
+
+def load_scenario(name: str, overrides: dict[str, dict[str, object]] | None = None,
+                  directory: Path | None = None, params_files: tuple[Path, ...] = ()
+                  ) -> Scenario:
+    """Read, merge and validate scenario ``name``, then ``params_files`` on top (the
+    ``--params-file`` ones, validated as the scenario's own); ``overrides`` win over
+    every file."""
+    files = [*scenario_files(name, directory), *(Path(path) for path in params_files)]
+    merged, origin = layer_parameter_files(files)
     for node, params in (overrides or {}).items():
         for key, value in params.items():
             merged[node][key] = value

@@ -228,6 +228,28 @@ def test_exo_run_command_line_writes_metrics_json(tmp_path):
     assert all("Traceback" not in log.read_text() for log in logs)
 
 
+@pytest.mark.ros
+def test_a_params_file_reaches_the_nodes_and_the_graph_equals_offline_with_it(tmp_path):
+    """A controller gain and a plant disturbance from --params-file: the graph's indices are
+    the offline run's with the file, not those without it."""
+    params = tmp_path / "params.yaml"
+    params.write_text("exo_controller:\n  ros__parameters:\n    pd: {kp: [400.0, 900.0]}\n"
+                      "exo_plant:\n  ros__parameters:\n    disturbance: {type: step_torque, "
+                      "joint: knee, start_time: 0.5, magnitude: 2.0}\n")
+    result = subprocess.run([sys.executable, "-m", "exo_cli", "run", "--scenario",
+                             "paper_nominal", "--controller", "pd_adrc", "--duration", "1.0",
+                             "--params-file", str(params), "--out", str(tmp_path / "out")],
+                            capture_output=True, text=True, timeout=120)
+    assert result.returncode == 0, result.stderr
+    document = json.loads((tmp_path / "out" / "metrics.json").read_text())
+    tuned = run_offline(load_scenario("paper_nominal", params_files=(params,)), "pd_adrc", 1.0)
+    plain = run_offline(load_scenario("paper_nominal"), "pd_adrc", 1.0)
+    _close(document["joints"], tuned.joints)
+    assert tuned.joints["hip"]["rmse"] != pytest.approx(plain.joints["hip"]["rmse"], rel=1e-3)
+    assert tuned.joints["knee"]["rmse"] != pytest.approx(plain.joints["knee"]["rmse"],
+                                                         rel=1e-3)
+
+
 def _children_of(tmp_path):
     """Node processes whose command line names this test's output directory."""
     found = subprocess.run(["pgrep", "-f", str(tmp_path)], capture_output=True, text=True)

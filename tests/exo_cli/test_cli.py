@@ -224,3 +224,63 @@ def test_a_diverging_closed_loop_exits_1_and_says_so(config):
 
 def test_a_period_too_short_to_stamp_is_refused(config):
     _assert_refused(config, "/**:\n  ros__parameters:\n    dt: 1.0e-10\n", ".dt", "1e-05")
+
+
+def _params_file(tmp_path, text):
+    path = tmp_path / "params.yaml"
+    path.write_text(text)
+    return path
+
+
+@pytest.mark.parametrize("command", [["offline"], ["run"], ["paper", "--duration", "4"]])
+@pytest.mark.parametrize("text, fragments", [
+    ("exo_controller:\n  ros__parameters:\n    pd: {kp: [600.0, -1.0]}\n",
+     ("exo_controller.pd.kp", "> 0")),
+    ("exo_controller:\n  ros__parameters:\n    pd: {kpp: [600.0, 1.0]}\n",
+     ("exo_controller.pd.kpp", "not a parameter")),
+    ("exo_controller:\n  ros__parameters:\n    publish_observer: true\n",
+     ("exo_controller.publish_observer", "set for each run by --bag")),
+])
+def test_a_bad_params_file_exits_2_with_one_line_naming_the_file_and_key(tmp_path, command,
+                                                                         text, fragments):
+    path = _params_file(tmp_path, text)
+    scenario = [] if command[0] == "paper" else ["--scenario", "paper_nominal"]
+    result = _exo(*command, *scenario, "--params-file", str(path), "--out", str(tmp_path))
+    _assert_one_line_error(result, str(path), *fragments)
+
+
+def test_a_missing_params_file_exits_2_naming_it(tmp_path):
+    result = _exo("offline", "--scenario", "paper_nominal", "--params-file",
+                  str(tmp_path / "absent.yaml"))
+    _assert_one_line_error(result, str(tmp_path / "absent.yaml"), "cannot read")
+
+
+def test_offline_runs_the_params_files_values(tmp_path):
+    from exo_sim.offline import run_offline
+
+    path = _params_file(tmp_path, "exo_controller:\n  ros__parameters:\n"
+                                  "    pd: {kp: [400.0, 900.0]}\n")
+    result = _exo("offline", "--scenario", "paper_nominal", "--controller", "pd_adrc",
+                  "--duration", "0.5", "--params-file", str(path), "--out", str(tmp_path))
+    assert result.returncode == 0, result.stderr
+    document = json.loads((tmp_path / "metrics.json").read_text())
+    tuned = run_offline(load_scenario("paper_nominal", params_files=(path,)), "pd_adrc", 0.5)
+    plain = run_offline(load_scenario("paper_nominal"), "pd_adrc", 0.5)
+    assert document["joints"] == tuned.joints != plain.joints
+
+
+@pytest.mark.parametrize("options, fragment", [
+    (["--from-bags"], "--from-bags: not with --params-file"),
+    (["--study"], "--params-file with --study"),
+])
+def test_paper_refuses_a_params_file_where_it_cannot_apply(tmp_path, options, fragment):
+    path = _params_file(tmp_path, "exo_controller:\n  ros__parameters: {}\n")
+    _assert_one_line_error(_exo("paper", *options, "--params-file", str(path)), fragment)
+
+
+@pytest.mark.parametrize("command", ["offline", "run", "paper"])
+def test_params_file_is_documented_in_the_commands_help(command):
+    result = _exo(command, "--help")
+    assert result.returncode == 0
+    assert "--params-file FILE" in result.stdout and "--ros-args --params-file" in \
+        " ".join(result.stdout.split())

@@ -1,0 +1,124 @@
+"""Scenario loading: the defaults file against the schemas, and --params-file layering."""
+import pytest
+
+from exo_common.data import config_dir
+from exo_common.params import resolve
+from exo_controller.adrc import AdrcGains
+from exo_plant.model import PlantParams
+from exo_plant.simulator import Disturbance
+from exo_sim.scenario import (
+    DEFAULTS_FILE,
+    NODE_SPECS,
+    ROS_BUILTIN_PARAMS,
+    ScenarioError,
+    layer_parameter_files,
+    load_scenario,
+)
+
+
+@pytest.fixture(scope="module")
+def defaults_file():
+    """{node: {name: value}} of config/exo_defaults.yaml, the wildcard section spread."""
+    merged, _ = layer_parameter_files([config_dir() / DEFAULTS_FILE])
+    return {node: {k: v for k, v in values.items() if k not in ROS_BUILTIN_PARAMS}
+            for node, values in merged.items()}
+
+
+def test_the_defaults_file_sets_parameters_of_every_node(defaults_file):
+    assert all(defaults_file[node] for node in NODE_SPECS)
+
+
+def test_every_value_of_the_defaults_file_is_its_schema_default(defaults_file):
+    differing = []
+    for node, values in defaults_file.items():
+        specs = {spec.name: spec for spec in NODE_SPECS[node]}
+        for name, value in values.items():
+            spec = specs[name]
+            if spec.validate(value, strict=True) != spec.validate(spec.default):
+                differing.append(f"{node}.{name}: file {value!r}, schema {spec.default!r}")
+    assert differing == []
+
+
+@pytest.mark.parametrize("node", NODE_SPECS)
+def test_a_node_started_without_a_parameter_file_runs_what_the_defaults_file_says(
+        node, defaults_file):
+    """A node declares its parameters with the schema's defaults (exo_common.ros)."""
+    specs = NODE_SPECS[node]
+    assert resolve(specs, {}) == resolve(specs, defaults_file[node], strict=True)
+
+
+def test_the_cores_dataclasses_default_to_the_defaults_file(defaults_file):
+    scenario = load_scenario("paper_nominal")
+    assert PlantParams() == scenario.plant.model.params == scenario.controller.nominal_model
+    assert PlantParams().variant == defaults_file["exo_plant"]["model.variant"] == "textbook"
+    assert AdrcGains() == scenario.controller.gains
+    assert AdrcGains().b0 == tuple(defaults_file["exo_controller"]["b0"])
+    assert Disturbance() == scenario.plant.disturbance
+
+
+def _params_file(tmp_path, text, name="params.yaml"):
+    path = tmp_path / name
+    path.write_text(text)
+    return path
+
+
+def test_a_params_file_is_layered_after_the_scenarios_files(tmp_path):
+    path = _params_file(tmp_path, "exo_plant:\n  ros__parameters:\n"
+                                  "    disturbance: {joint: hip, magnitude: 1.5}\n")
+    scenario = load_scenario("paper_knee_disturbance", params_files=(path,))
+    disturbance = scenario.plant.disturbance
+    # joint: the scenario's knee overridden; type: the scenario's, kept
+    assert (disturbance.type, disturbance.joint, disturbance.magnitude) == \
+        ("step_torque", "hip", 1.5)
+    assert scenario.files[-1] == path
+    assert scenario.files[:-1] == load_scenario("paper_knee_disturbance").files
+
+
+def test_of_two_params_files_the_later_wins(tmp_path):
+    first = _params_file(tmp_path, "exo_controller:\n  ros__parameters:\n"
+                                   "    pd: {kp: [100.0, 200.0], kd: [10.0, 20.0]}\n", "a.yaml")
+    second = _params_file(tmp_path, "exo_controller:\n  ros__parameters:\n"
+                                    "    pd: {kp: [300.0, 400.0]}\n", "b.yaml")
+    gains = load_scenario("paper_nominal", params_files=(first, second)).controller.gains
+    assert (gains.kp, gains.kd) == ((300.0, 400.0), (10.0, 20.0))
+
+
+def test_the_command_lines_overrides_win_over_a_params_file(tmp_path):
+    path = _params_file(tmp_path, "exo_trajectory:\n  ros__parameters: {duration: 3.0}\n")
+    scenario = load_scenario("paper_nominal", {"exo_trajectory": {"duration": 1.0}},
+                             params_files=(path,))
+    assert scenario.trajectory.duration == 1.0
+    assert load_scenario("paper_nominal", params_files=(path,)).trajectory.duration == 3.0
+
+
+def test_a_params_files_wildcard_section_reaches_every_node(tmp_path):
+    path = _params_file(tmp_path, "/**:\n  ros__parameters: {dt: 0.002}\n")
+    scenario = load_scenario("paper_nominal", params_files=(path,))
+    assert scenario.plant.dt == scenario.controller.dt == scenario.metrics["dt"] == 0.002
+
+
+@pytest.mark.parametrize("text, fragments", [
+    ("exo_controller:\n  ros__parameters:\n    pd: {kpp: [1.0, 1.0]}\n",
+     ("exo_controller.pd.kpp", "not a parameter of exo_controller")),
+    ("exo_controller:\n  ros__parameters:\n    pd: {kp: [600.0, -1.0]}\n",
+     ("exo_controller.pd.kp", "> 0")),
+    ("exo_plant:\n  ros__parameters:\n    substeps: 2.0\n", ("exo_plant.substeps", "integer")),
+    ("exo_plant:\n  ros__parameters:\n    mode: realtime\n",
+     ("exo_plant.mode", "set for each run by --mode")),
+    ("exo_planet:\n  ros__parameters: {}\n", ("exo_planet", "unknown node")),
+    ("exo_plant:\n  ros__parameters:\n    substeps: [1\n", ("line 4", "malformed YAML")),
+])
+def test_a_bad_params_file_is_refused_naming_the_file_and_the_key(tmp_path, text, fragments):
+    path = _params_file(tmp_path, text)
+    with pytest.raises(ScenarioError) as refused:
+        load_scenario("paper_nominal", params_files=(path,))
+    message = str(refused.value)
+    assert message.startswith(f"{path}: ") and "\n" not in message
+    for fragment in fragments:
+        assert fragment in message
+
+
+def test_a_missing_params_file_is_refused_naming_it(tmp_path):
+    path = tmp_path / "absent.yaml"
+    with pytest.raises(ScenarioError, match=f"^{path}: cannot read"):
+        load_scenario("paper_nominal", params_files=(path,))

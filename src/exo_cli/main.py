@@ -1,7 +1,8 @@
 """``exo``: the command line of exo-adrc.
 
 User errors (unknown scenario, malformed file, bad option) print one line
-``exo: error: ...`` and exit with status 2, without a traceback.
+``exo: error: ...`` and exit with status 2, without a traceback; a data file missing
+from the installed package, one line naming it and status 1.
 """
 from __future__ import annotations
 
@@ -11,6 +12,7 @@ import sys
 from pathlib import Path
 
 from exo_common.data import config_dir
+from exo_common.errors import MissingDataFile
 from exo_controller.adrc import CONTROLLER_TYPES
 from exo_controller.errors import DivergenceError
 from exo_plant.simulator import StateDivergedError
@@ -411,6 +413,9 @@ def main(argv: list[str] | None = None) -> int:
     except (ScenarioError, UsageError) as err:
         print(f"exo: error: {err}", file=sys.stderr)
         return USAGE_ERROR
+    except MissingDataFile as err:  # an incomplete installation, not the user's mistake
+        print(f"exo: error: {err}", file=sys.stderr)
+        return 1
     except KeyboardInterrupt as stop:
         name = stop.args[0] if stop.args else "SIGINT"
         print(f"\nexo: interrupted ({name}); every process of the run was stopped",

@@ -33,10 +33,20 @@ def _assert_a_valid_png(path):
 
 @pytest.fixture(scope="module")
 def report(tmp_path_factory):
+    """exo paper of 2.5 s runs, through a --params-file that sets a default (no number
+    changes)."""
     out = tmp_path_factory.mktemp("paper")
-    result = _exo("paper", "--out", str(out), "--duration", "2.5")
+    params = out.parent / f"{out.name}_params.yaml"
+    params.write_text("exo_metrics:\n  ros__parameters: {publish_period: 0.1}\n")
+    result = _exo("paper", "--out", str(out), "--duration", "2.5", "--params-file", str(params))
     assert result.returncode == 0, result.stderr
     return out, result.stdout
+
+
+def test_the_report_names_the_params_file_its_runs_had(report):
+    out, _ = report
+    header = (out / "report.md").read_text().splitlines()[2]
+    assert header.endswith(f"then `{out.parent / f'{out.name}_params.yaml'}`.")
 
 
 def test_one_progress_line_per_run_and_the_report_path_last(report):

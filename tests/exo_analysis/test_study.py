@@ -86,3 +86,16 @@ def test_the_document_marks_the_printed_cells_the_default_matches(tmp_path):
                 for index, cell in zip(TABLE_INDICES, cells, strict=True):
                     assert ("D" in cell.split("·")[-1]) == ((key, law, joint, index) in matched), \
                         (key, law, joint, index, cell)
+
+
+def test_a_params_file_is_layered_on_every_run_of_the_study_and_named(tmp_path):
+    params = tmp_path / "gains.yaml"
+    params.write_text("exo_controller:\n  ros__parameters:\n    pd: {kp: [400.0, 900.0]}\n")
+    tables = load_paper_tables()
+    plain = study.evaluate(study.default_choice(), tables, duration=2.5)
+    tuned = study.evaluate(study.default_choice(), tables, duration=2.5, params_files=(params,))
+    for scenario in PAPER_SCENARIOS:
+        assert tuned.results[scenario]["pd_adrc"].joints != \
+            plain.results[scenario]["pd_adrc"].joints, scenario
+    text = study.write_study(tmp_path / "reproduction.md", [tuned], 2.5, (params,)).read_text()
+    assert f"each scenario with `{params}` (--params-file) layered on it." in text

@@ -7,21 +7,28 @@ metrics node uses, so the numbers equal the live ones for the same samples.
 from __future__ import annotations
 
 import contextlib
+import json
+import math
 from pathlib import Path
 
 import yaml
 from rosbags.rosbag2 import Reader, ReaderError
+from rosbags.serde import SerdeError
 from rosbags.typesys import Stores, get_typestore
 
-from exo_common.cdr import CdrError
+from exo_common.errors import ExoError, UsageError
 from exo_common.guard import MessageGuard
 from exo_common.stamps import dt_to_ns
 from exo_metrics.stream import MetricsStream, take_state_message
 from exo_trajectory.buffer import MalformedReference, reference_samples
 
 
-class BagError(ValueError):
-    """Not a bag this project can read; one line."""
+class BagError(ExoError, ValueError):
+    """A bag this project cannot read: damaged, or not recorded by exo run; one line."""
+
+
+class NotABag(UsageError, BagError):
+    """The path given is not a rosbag2 bag at all."""
 
 
 def custom_data(path: Path) -> dict[str, str]:
@@ -30,30 +37,57 @@ def custom_data(path: Path) -> dict[str, str]:
     return (info.get("rosbag2_bagfile_information") or {}).get("custom_data") or {}
 
 
+def recorded_dt(path: Path, custom: dict[str, str]) -> float | None:
+    """The sample period in s that exo run recorded in the custom data (None if absent)."""
+    text = custom.get("exo.dt")
+    if text is None:
+        return None
+    try:
+        dt = float(text)
+    except ValueError:
+        dt = math.nan
+    if not (math.isfinite(dt) and dt_to_ns(dt) > 0):
+        raise BagError(f"{path}: exo.dt {text!r} in the custom data is not a sample period")
+    return dt
+
+
+def recorded_parameters(path: Path, custom: dict[str, str]) -> dict:
+    """Every node's parameters, as exo run recorded them in the custom data."""
+    if "exo.parameters" not in custom:
+        raise BagError(f"{path}: not recorded by exo run --bag (no exo.parameters)")
+    try:
+        return json.loads(custom["exo.parameters"])
+    except json.JSONDecodeError as err:
+        raise BagError(f"{path}: exo.parameters in the custom data is not JSON: {err}") from None
+
+
 def _dt_ns(path: Path, reader: Reader, typestore) -> int:
     """The sample period: recorded in the bag's custom data, else the reference's spacing."""
-    custom = custom_data(path)
-    if "exo.dt" in custom:
-        return dt_to_ns(float(custom["exo.dt"]))
+    dt = recorded_dt(path, custom_data(path))
+    if dt is not None:
+        return dt_to_ns(dt)
     for connection, _, data in reader.messages(
             [c for c in reader.connections if c.topic == "/exo/reference"]):
         msg = typestore.deserialize_cdr(data, connection.msgtype)
         if len(msg.points) > 1:
             t = msg.points[1].time_from_start
-            return t.sec * 1_000_000_000 + t.nanosec
-    raise BagError("cannot tell the sample period: no exo.dt and no /exo/reference")
+            spacing = t.sec * 1_000_000_000 + t.nanosec
+            if spacing > 0:
+                return spacing
+    raise BagError(f"{path}: cannot tell the sample period: no exo.dt and no /exo/reference "
+                   "with two points")
 
 
 @contextlib.contextmanager
 def reading(path: Path):
-    """Whatever a damaged or foreign bag makes a reader raise becomes one BagError line."""
+    """What the readers raise on a damaged bag (rosbags' ReaderError and SerdeError, a
+    YAMLError from metadata.yaml) becomes one BagError line; anything else is a bug and
+    keeps its traceback."""
     if not (path / "metadata.yaml").is_file():
-        raise BagError(f"{path}: not a rosbag2 bag (no metadata.yaml)")
+        raise NotABag(f"{path}: not a rosbag2 bag (no metadata.yaml)")
     try:
         yield
-    except BagError:
-        raise
-    except (ReaderError, CdrError, yaml.YAMLError, KeyError, IndexError, ValueError) as err:
+    except (ReaderError, SerdeError, yaml.YAMLError) as err:
         raise BagError(f"{path}: cannot read the bag: {err}") from None
 
 

@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from exo_common.data import package_file
+from exo_common.errors import ExoError
 from exo_common.stamps import JOINTS
 from exo_sim.results import write_metrics_json
 from exo_sim.scenario import load_scenario
@@ -26,7 +27,7 @@ from exo_trajectory.limits import check_limits
 from exo_trajectory.profiles import CgaPaper, CgaStride
 
 from . import plots
-from .bag import bag_metrics
+from .bag import NotABag, bag_metrics
 from .series import (
     STARTUP_WINDOW,
     describe_disturbance,
@@ -65,7 +66,7 @@ PAPER_SCENARIOS = dict(zip(PAPER.scenarios, ("II_nominal", "III_hip_disturbance"
 NOMINAL_OF = {s: group.nominal for group in (PAPER, STRIDE) for s in group.disturbed}
 
 
-class IncompleteBag(RuntimeError):
+class IncompleteBag(ExoError, RuntimeError):
     """A run's bag lacks messages, so a report from it would be wrong; one line."""
 
 
@@ -297,7 +298,7 @@ def recorded_bags(out: Path) -> dict[tuple[str, str], Path]:
         for law in LAWS:
             path = out / "bags" / run_name(scenario, law)
             if not (path / "metadata.yaml").is_file():
-                raise FileNotFoundError(f"{path}: no bag; run exo paper without --from-bags")
+                raise NotABag(f"{path}: no bag; run exo paper without --from-bags")
             bags[(scenario, law)] = path
     return bags
 

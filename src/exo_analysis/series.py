@@ -11,7 +11,6 @@ lumped disturbance the ESO estimates can be recomputed from the plant model:
 """
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -20,11 +19,12 @@ from rosbags.rosbag2 import Reader
 from rosbags.typesys import Stores, get_typestore
 
 from exo_common.guard import MessageGuard
-from exo_common.stamps import dt_to_ns, sample_index
+from exo_common.stamps import dt_to_ns
 from exo_controller.adrc import AdrcController, ControllerConfig
 from exo_plant.simulator import Disturbance, PlantConfig
+from exo_trajectory.buffer import MalformedReference, reference_samples
 
-from .bag import BagError, custom_data, reading
+from .bag import BagError, custom_data, reading, recorded_dt, recorded_parameters
 
 STARTUP_WINDOW = 0.5  # s from the start: the start-up transient the paper speaks of
 
@@ -86,9 +86,10 @@ def read_series(path: Path) -> RunSeries:
 
 def _read_series(path: Path) -> RunSeries:
     custom = custom_data(path)
-    if "exo.parameters" not in custom:
-        raise BagError(f"{path}: not recorded by exo run --bag (no exo.parameters)")
-    dt = float(custom["exo.dt"])
+    parameters = recorded_parameters(path, custom)
+    dt = recorded_dt(path, custom)
+    if dt is None:
+        raise BagError(f"{path}: not recorded by exo run --bag (no exo.dt)")
     dt_ns = dt_to_ns(dt)
     typestore = get_typestore(Stores.ROS2_JAZZY)
     states, commands, observers, reference = {}, {}, {}, {}
@@ -111,11 +112,13 @@ def _read_series(path: Path) -> RunSeries:
                 else:
                     observers.setdefault(k, (position, velocity, effort))
             elif topic == "/exo/reference":
-                msg = typestore.deserialize_cdr(data, connection.msgtype)
-                start = sample_index(msg.header.stamp.sec, msg.header.stamp.nanosec, dt_ns)
-                for i, p in enumerate(msg.points):
-                    reference[start + i] = (p.positions[0], p.velocities[0], p.accelerations[0],
-                                            p.positions[1], p.velocities[1], p.accelerations[1])
+                try:
+                    start, chunk = reference_samples(
+                        typestore.deserialize_cdr(data, connection.msgtype), dt_ns)
+                except MalformedReference:
+                    continue
+                for i, sample in enumerate(chunk):
+                    reference[start + i] = sample
     samples = [k for k in sorted(states) if k in commands and k in reference]
     if not samples:
         raise BagError(f"{path}: no sample has its state, command and reference recorded")
@@ -125,7 +128,7 @@ def _read_series(path: Path) -> RunSeries:
                          for j in (0, 1)] for k in samples])
     return RunSeries(
         scenario=custom.get("exo.scenario", "?"), controller=custom.get("exo.controller", "?"),
-        mode=custom.get("exo.mode", "?"), dt=dt, parameters=json.loads(custom["exo.parameters"]),
+        mode=custom.get("exo.mode", "?"), dt=dt, parameters=parameters,
         t=np.array(samples) * dt, q=np.array([states[k][0] for k in samples]),
         dq=np.array([states[k][1] for k in samples]),
         reference=np.array([reference[k] for k in samples]),

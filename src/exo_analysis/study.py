@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from exo_controller.errors import DivergenceError
+from exo_common.errors import Diverged
 from exo_plant.model import ExoskeletonModel, PlantParams
 from exo_sim.offline import run_offline
 from exo_sim.scenario import load_scenario
@@ -143,7 +143,7 @@ def evaluate(choice: Choice, tables: dict, duration: float | None = None,
                         cache[key] = result
                 runs[(scenario, law)] = (result, loaded.plant.disturbance)
                 saturated += sum(result.saturated_ticks)
-    except DivergenceError as err:
+    except Diverged as err:  # the observer's state or the plant's
         return Outcome(choice, None, saturated, [], {}, f"diverged: {err}")
     results = {}
     for (scenario, law), (result, disturbance) in runs.items():

@@ -15,12 +15,13 @@ import time
 
 import numpy as np
 
+from exo_common.errors import ExoError
 from exo_common.stamps import JOINTS
 from exo_sim.offline import initial_state
 from exo_sim.scenario import Scenario
 
 
-class FloorUnsupported(ValueError):
+class FloorUnsupported(ExoError, NotImplementedError):
     """The scenario uses something the floor loop does not implement."""
 
 

@@ -34,6 +34,7 @@ import tempfile
 import threading
 import time
 
+from exo_common.errors import ExoError
 from exo_plant.timing import percentiles
 
 PING, PONG = "/exo_bench/ping", "/exo_bench/pong"
@@ -42,7 +43,7 @@ LOOPS = ("executor", "hot_path", "events_executor")
 CONNECT_TIMEOUT = 30.0
 
 
-class PingPongError(RuntimeError):
+class PingPongError(ExoError, RuntimeError):
     """The echo process did not start or never connected; one line."""
 
 

@@ -11,12 +11,19 @@ import os
 import tempfile
 from pathlib import Path
 
+from exo_common.errors import ExoError, UsageError
+
 FIRST, LAST = 101, 232  # Fast DDS's highest usable domain with default ports is 232
 LOCK_DIR = Path(tempfile.gettempdir()) / "exo-adrc-domains"
 
 
-class DomainError(ValueError):
-    """ROS_DOMAIN_ID is invalid or taken; one line."""
+class DomainError(ExoError, RuntimeError):
+    """No ROS domain for this run: the one asked for is taken, none is free, or the lock
+    directory cannot be used; one line."""
+
+
+class InvalidDomainId(UsageError, DomainError):
+    """ROS_DOMAIN_ID is set to something that is not a usable domain ID."""
 
 
 class DomainLease:
@@ -67,7 +74,7 @@ def lease_domain(environ=os.environ) -> DomainLease:
     given = environ.get("ROS_DOMAIN_ID", "").strip()
     if given:
         if not given.isdigit() or not 0 <= int(given) <= LAST:
-            raise DomainError(f"ROS_DOMAIN_ID={given!r}: expected an integer in 0..{LAST}")
+            raise InvalidDomainId(f"ROS_DOMAIN_ID={given!r}: expected an integer in 0..{LAST}")
         handle = _try_lock(_lock_dir(), int(given))
         if handle is None:
             raise DomainError(f"ROS_DOMAIN_ID={given} is in use by another exo run; unset it "

@@ -33,6 +33,7 @@ from pathlib import Path
 import yaml
 
 from exo_common.data import package_file
+from exo_common.errors import ExoError, UsageError
 from exo_common.realtime import RT_PRIORITY_ENV, fifo_permitted
 from exo_common.ros import PARENT_PID_ENV
 from exo_common.stamps import dt_to_ns
@@ -57,11 +58,11 @@ FASTDDS_PROFILE = package_file("exo_bringup", "fastdds.xml")
 STOP_GRACE = 5.0         # s between SIGINT and SIGTERM, and between SIGTERM and SIGKILL
 
 
-class GraphError(RuntimeError):
+class GraphError(ExoError, RuntimeError):
     """The graph could not run the scenario; the message is one line."""
 
 
-class NoAnswer(GraphError):
+class NoAnswer(GraphError, TimeoutError):
     """A service or parameter request got no reply in time."""
 
 
@@ -161,7 +162,7 @@ def _realtime_priority(request: RunRequest) -> int:
     """The SCHED_FIFO priority of the critical path for this run, 0 for none."""
     if request.realtime_priority is not None:
         if not 0 <= request.realtime_priority <= 99:
-            raise ValueError(f"--rt-priority: expected an integer in 0..99, got "
+            raise UsageError(f"--rt-priority: expected an integer in 0..99, got "
                              f"{request.realtime_priority!r}")
         return request.realtime_priority
     # lockstep runs as fast as it can: under SCHED_FIFO the plant and the controller then

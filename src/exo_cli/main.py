@@ -1,7 +1,10 @@
 """``exo``: the command line of exo-adrc.
 
-User errors (unknown scenario, malformed file, bad option) print one line
-``exo: error: ...`` and exit with status 2, without a traceback.
+A mistake of the user's (unknown scenario, malformed file, bad option: a
+:class:`~exo_common.errors.UsageError`) prints one line ``exo: error: ...`` and exits
+with status 2. A run that failed (any other ExoError: the graph, the ROS domain, a
+damaged bag, a diverging loop) prints one line and exits with status 1. Anything else
+is a bug: it keeps its traceback, status 1.
 """
 from __future__ import annotations
 
@@ -11,18 +14,14 @@ import sys
 from pathlib import Path
 
 from exo_common.data import config_dir
+from exo_common.errors import Diverged, ExoError, UsageError
 from exo_controller.adrc import CONTROLLER_TYPES
-from exo_controller.errors import DivergenceError
-from exo_plant.simulator import StateDivergedError
-from exo_sim.offline import ProfileRefused, Switch, run_offline
+from exo_sim.offline import Switch, run_offline
 from exo_sim.results import metrics_table, write_metrics_json
-from exo_sim.scenario import ScenarioError, describe, list_scenarios, load_scenario
+from exo_sim.scenario import describe, list_scenarios, load_scenario
 
 USAGE_ERROR = 2
-
-
-class UsageError(Exception):
-    """A mistake of the user's; reported in one line with exit status 2."""
+RUN_FAILED = 1
 
 
 class _Parser(argparse.ArgumentParser):
@@ -36,7 +35,7 @@ class _Parser(argparse.ArgumentParser):
 def _switch(text: str) -> Switch:
     try:
         return Switch.parse(text)
-    except ValueError as err:
+    except UsageError as err:
         raise argparse.ArgumentTypeError(str(err)) from None
 
 
@@ -179,11 +178,9 @@ def _offline(args) -> int:
     try:
         result = run_offline(scenario, args.controller, None, tuple(args.switch),
                              progress=_print_progress if sys.stderr.isatty() else None)
-    except (DivergenceError, StateDivergedError) as err:
+    except Diverged as err:
         print(f"exo: error: the closed loop diverged: {err}", file=sys.stderr)
-        return 1
-    except (ProfileRefused, ValueError) as err:
-        raise UsageError(str(err)) from None
+        return RUN_FAILED
     if sys.stderr.isatty():
         print(file=sys.stderr)
     out = args.out or Path("results") / "offline" / f"{scenario.name}_{result.controller}"
@@ -198,8 +195,7 @@ def _offline(args) -> int:
 
 
 def _run(args) -> int:
-    from exo_bringup.domain import DomainError
-    from exo_bringup.orchestrator import GraphError, RunRequest, run_graph
+    from exo_bringup.orchestrator import RunRequest, run_graph
 
     scenario = _load(args)
     law = args.controller or scenario.controller.controller_type
@@ -221,15 +217,9 @@ def _run(args) -> int:
 
     try:
         document = run_graph(request, progress)
-    except (DomainError, ValueError) as err:
-        raise UsageError(str(err)) from None
-    except GraphError as err:
+    finally:
         if tty:
-            print(file=sys.stderr)
-        print(f"exo: error: {err}", file=sys.stderr)
-        return 1
-    if tty:
-        print(file=sys.stderr)
+            print(file=sys.stderr)  # ends the progress line
     path = write_metrics_json(out, document)
     timing = document["timing"]
     print(f"{scenario.name}  {law}  {args.mode}  {document['duration']:.3f} s  "
@@ -260,12 +250,9 @@ def _run(args) -> int:
 
 
 def _bag_metrics(args) -> int:
-    from exo_analysis.bag import BagError, bag_metrics
+    from exo_analysis.bag import bag_metrics
 
-    try:
-        summary = bag_metrics(args.bag)
-    except BagError as err:
-        raise UsageError(str(err)) from None
+    summary = bag_metrics(args.bag)
     print(f"{args.bag}: {summary['samples']} samples, dt {summary['dt']:g} s"
           + (f", {summary['lost_samples']} lost" if summary["lost_samples"] else ""))
     print(metrics_table(summary["joints"]))
@@ -276,8 +263,6 @@ def _bag_metrics(args) -> int:
 
 def _paper(args) -> int:
     from exo_analysis import paper
-    from exo_bringup.domain import DomainError
-    from exo_bringup.orchestrator import GraphError
 
     if args.from_bags and args.study:
         raise UsageError("--from-bags: not with --study (the study runs the offline engine, "
@@ -313,14 +298,8 @@ def _paper(args) -> int:
               f"{document['joints']['knee']['rmse']:.4g} rad", flush=True)
 
     out = args.out or Path("results") / "paper"
-    try:
-        bags = (paper.recorded_bags(out) if args.from_bags
-                else paper.run_all(out, args.duration, progress))
-    except FileNotFoundError as err:
-        raise UsageError(str(err)) from None
-    except (GraphError, DomainError, paper.IncompleteBag) as err:
-        print(f"exo: error: {err}", file=sys.stderr)
-        return 1
+    bags = (paper.recorded_bags(out) if args.from_bags
+            else paper.run_all(out, args.duration, progress))
     results, series = paper.summarise(bags)
     limits = load_scenario("paper_nominal").trajectory.limits
     tables = paper.load_paper_tables()
@@ -334,13 +313,9 @@ def _paper(args) -> int:
 
 def _plot(args) -> int:
     from exo_analysis import plots
-    from exo_analysis.bag import BagError
     from exo_analysis.series import read_series
 
-    try:
-        series = read_series(args.bag)
-    except BagError as err:
-        raise UsageError(str(err)) from None
+    series = read_series(args.bag)
     bag = args.bag.resolve()
     out = args.out or bag.parent / f"{bag.name}_figures"
     for path in plots.run_figures(series, out):
@@ -360,15 +335,8 @@ def _scenarios(_args) -> int:
 
 def _bench(args) -> int:
     from exo_bench import suite as bench
-    from exo_bench.pingpong import PingPongError
-    from exo_bringup.domain import DomainError
-    from exo_bringup.orchestrator import GraphError
 
-    try:
-        return bench.main(args.quick, args.out, args.try_events_executor)
-    except (GraphError, PingPongError, DomainError) as err:
-        print(f"exo: error: {err}", file=sys.stderr)
-        return 1
+    return bench.main(args.quick, args.out, args.try_events_executor)
 
 
 def _interrupt(signum, _frame):
@@ -383,9 +351,12 @@ def main(argv: list[str] | None = None) -> int:
     signal.signal(signal.SIGTERM, _interrupt)
     try:
         return handlers[args.command](args)
-    except (ScenarioError, UsageError) as err:
+    except UsageError as err:
         print(f"exo: error: {err}", file=sys.stderr)
         return USAGE_ERROR
+    except ExoError as err:  # a run that failed; any other exception is a bug: traceback
+        print(f"exo: error: {err}", file=sys.stderr)
+        return RUN_FAILED
     except KeyboardInterrupt as stop:
         name = stop.args[0] if stop.args else "SIGINT"
         print(f"\nexo: interrupted ({name}); every process of the run was stopped",

@@ -18,12 +18,14 @@ from __future__ import annotations
 import functools
 import struct
 
+from .errors import ExoError
+
 _ENCAPSULATION = b"\x00\x01\x00\x00"  # CDR, little endian
 _U32 = struct.Struct("<I")
 _STAMP = struct.Struct("<iI")
 
 
-class CdrError(ValueError):
+class CdrError(ExoError, ValueError):
     """Bytes that are not a little-endian CDR JointState."""
 
 

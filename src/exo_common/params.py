@@ -10,8 +10,10 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from .errors import ExoError
 
-class ParameterError(ValueError):
+
+class ParameterError(ExoError, ValueError):
     """A parameter value is missing, of the wrong type or outside its range."""
 
     def __init__(self, name: str, reason: str):

@@ -30,6 +30,7 @@ from rclpy.exceptions import (
 )
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
+from .errors import ExoError
 from .params import ParameterError, ParamSpec
 from .realtime import take_rt_priority
 
@@ -67,11 +68,11 @@ def hot_publisher(node, msg_type, topic, qos):
         use_default_callbacks=False))
 
 
-class StartRefused(Exception):
+class StartRefused(ExoError, ValueError):
     """A node cannot start with its parameters; the message is one line."""
 
 
-class StopNode(Exception):
+class StopNode(ExoError, RuntimeError):
     """Raised from a callback to end the node's process with ``exit_code``."""
 
     def __init__(self, exit_code: int, reason: str):

@@ -1,13 +1,14 @@
-"""Exceptions of the controller core; each subclasses a builtin."""
+"""Exceptions of the controller core; each subclasses ExoError and a builtin."""
+from exo_common.errors import Diverged, ExoError
 
 
-class NonFiniteInputError(ValueError):
+class NonFiniteInputError(ExoError, ValueError):
     """A measurement, reference or period is NaN or infinite; nothing was updated."""
 
 
-class TimeWentBackwardsError(ValueError):
+class TimeWentBackwardsError(ExoError, ValueError):
     """compute() was called with dt < 0; nothing was updated."""
 
 
-class DivergenceError(ArithmeticError):
+class DivergenceError(Diverged):
     """The observer state became non-finite; no torque was produced."""

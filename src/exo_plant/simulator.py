@@ -11,6 +11,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from exo_common.errors import Diverged
 from exo_common.params import ParameterError, ParamSpec, period_spec, resolve
 from exo_common.stamps import JOINTS
 
@@ -19,7 +20,7 @@ from .model import MODEL_PARAM_SPECS, ExoskeletonModel, params_from_resolved
 DISTURBANCE_TYPES = ("none", "step_torque", "payload")
 
 
-class StateDivergedError(ArithmeticError):
+class StateDivergedError(Diverged):
     """The leg's state would become NaN or infinite; step() changed nothing."""
 
 

@@ -19,6 +19,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from exo_common.errors import ExoError, UsageError
 from exo_controller.adrc import CONTROLLER_TYPES, AdrcController
 from exo_controller.safety import SafetyMonitor
 from exo_metrics.accumulator import MetricsAccumulator
@@ -31,7 +32,7 @@ from .scenario import Scenario
 REFERENCE_BLOCK = 4096  # reference samples made Python floats at once (bounded memory)
 
 
-class ProfileRefused(ValueError):
+class ProfileRefused(ExoError, ValueError):
     """The reference leaves limits the scenario enforces; one line."""
 
 
@@ -49,9 +50,9 @@ class Switch:
         except ValueError:
             moment = math.nan
         if not sep or not math.isfinite(moment) or moment < 0.0:
-            raise ValueError(f"--switch {text!r}: expected T=C with T >= 0 in seconds")
+            raise UsageError(f"--switch {text!r}: expected T=C with T >= 0 in seconds")
         if law not in CONTROLLER_TYPES:
-            raise ValueError(f"--switch {text!r}: controller must be one of "
+            raise UsageError(f"--switch {text!r}: controller must be one of "
                              + ", ".join(CONTROLLER_TYPES))
         return cls(moment, law)
 
@@ -103,10 +104,10 @@ def check_switches(switches, dt: float, samples: int) -> None:
     for switch in switches:
         k = first_sample_at(switch.time, dt)
         if k < 1:
-            raise ValueError(f"--switch {switch.time:g}={switch.controller_type}: a switch at "
+            raise UsageError(f"--switch {switch.time:g}={switch.controller_type}: a switch at "
                              "the start is the initial law; use --controller")
         if k >= samples:
-            raise ValueError(f"--switch {switch.time:g}={switch.controller_type}: after the "
+            raise UsageError(f"--switch {switch.time:g}={switch.controller_type}: after the "
                              f"run's last sample ({(samples - 1) * dt:g} s)")
 
 
@@ -137,7 +138,7 @@ def run_offline(scenario: Scenario, controller_type: str | None = None,
     dt = scenario.plant.dt
     duration = scenario.trajectory.duration if duration is None else duration
     if not (duration > 0.0 and math.isfinite(duration)):
-        raise ValueError(f"--duration: expected a number > 0, got {duration!r}")
+        raise UsageError(f"--duration: expected a number > 0, got {duration!r}")
     samples = int(round(duration / dt))
     start = wallclock.perf_counter()  # the run's wall time: its set-up, reference and loop
     profile = scenario.trajectory.make_profile()

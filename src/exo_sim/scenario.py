@@ -21,6 +21,7 @@ from pathlib import Path
 import yaml
 
 from exo_common.data import config_dir
+from exo_common.errors import UsageError
 from exo_common.params import ParameterError, resolve
 from exo_controller.adrc import ControllerConfig
 from exo_controller.params import CONTROLLER_NODE_PARAM_SPECS
@@ -79,7 +80,7 @@ _UniqueKeyLoader.add_implicit_resolver(
     list("-+0123456789."))
 
 
-class ScenarioError(ValueError):
+class ScenarioError(UsageError):
     """A scenario is unknown or one of its files is malformed; one line, names file and key."""
 
 

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import math
 
+from exo_common.errors import ExoError
 from exo_common.stamps import JOINTS, sample_index
 
 
@@ -40,7 +41,7 @@ class ReferenceBuffer:
         return len(self._samples)
 
 
-class MalformedReference(ValueError):
+class MalformedReference(ExoError, ValueError):
     """A /exo/reference message that cannot be read as [hip, knee] samples."""
 
 

@@ -20,6 +20,7 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
 
+from exo_common import rclpy_private
 from exo_common.ros import CLOCK_QOS, COMMAND_QOS, REFERENCE_QOS, REPORT_QOS, STATE_QOS
 
 # Each topic's QoS, with a history of 20 s at 1 kHz: the recorder drains from the
@@ -56,6 +57,7 @@ class BagRecorder:
     def __init__(self, node, path: Path, custom_data: dict[str, str]):
         if path.exists():
             raise FileExistsError(f"--bag {path}: already exists; choose a new directory")
+        rclpy_private.implementation()  # drain() takes through rclpy's private API
         path.parent.mkdir(parents=True, exist_ok=True)
         self.path = path
         self.node = node
@@ -86,22 +88,16 @@ class BagRecorder:
         write = self.writer.write
         for subscription, connection, topic in self._channels:
             taken_here, last = 0, self._last_stamp[topic]
-            with subscription.handle:
-                take = subscription.handle.take_message
-                while True:
-                    taken = take(subscription.msg_type, True)
-                    if taken is None:
-                        break
-                    data = taken[0]
-                    stamp = stamp_ns(data)
-                    if stamp is None:
-                        # the bag records what was published, also a malformed message
-                        # (a faulty node's): at the topic's last stamp, and counted
-                        stamp = last
-                        self.unstamped[topic] += 1
-                    last = stamp
-                    write(connection, stamp, data)
-                    taken_here += 1
+            for data in rclpy_private.take_all(subscription):
+                stamp = stamp_ns(data)
+                if stamp is None:
+                    # the bag records what was published, also a malformed message (a
+                    # faulty node's): at the topic's last stamp, and counted
+                    stamp = last
+                    self.unstamped[topic] += 1
+                last = stamp
+                write(connection, stamp, data)
+                taken_here += 1
             self._last_stamp[topic] = last
             self.counts[topic] += taken_here
             written += taken_here

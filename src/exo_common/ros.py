@@ -13,6 +13,7 @@ import os
 import sys
 import threading
 import time
+import traceback
 
 from rcl_interfaces.msg import (
     FloatingPointRange,
@@ -30,6 +31,7 @@ from rclpy.exceptions import (
 )
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
+from . import rclpy_private
 from .errors import ExoError
 from .params import ParameterError, ParamSpec
 from .realtime import take_rt_priority
@@ -160,9 +162,13 @@ class HotPath:
     With ``poll_period`` the loop does not wake per message: it sleeps that long
     and then takes everything queued (for observers off the critical path, whose
     queues are deep enough to hold a period's messages).
+
+    The wait set and the takes are rclpy's private API (:mod:`exo_common.rclpy_private`),
+    checked against the installed rclpy when the first HotPath is made.
     """
 
     def __init__(self, node, poll_period: float | None = None):
+        rclpy_private.implementation()
         self.node = node
         self.group = _ServedByHotPath()
         self.poll_period = poll_period
@@ -194,27 +200,14 @@ class HotPath:
 
     def spin(self, timeout: float = 0.05) -> None:
         """Serve until the context shuts down; exceptions of handlers propagate."""
-        from contextlib import ExitStack
-
-        from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
-
         context = self.node.context
         timeout_ns = int((self.poll_period or timeout) * 1e9)
         while context.ok():
             timers = self.timers
             waited = [] if self.poll_period else [s for s, _ in self.subscriptions]
-            # The handles stay entered (not destroyable) while this wait set uses them;
-            # the set is rebuilt only when the timers change.
-            with ExitStack() as stack:
-                for entity in [context, *waited, *timers]:
-                    stack.enter_context(entity.handle)
-                wait_set = _rclpy.WaitSet(len(waited), 0, len(timers), 0, 0, 0, context.handle)
+            # the set is rebuilt only when the timers change
+            with rclpy_private.WaitSet(context, waited, timers) as wait_set:
                 while context.ok() and timers is self.timers:
-                    wait_set.clear_entities()
-                    for subscription in waited:
-                        wait_set.add_subscription(subscription.handle)
-                    for timer in timers:
-                        wait_set.add_timer(timer.handle)
                     if waited or timers:
                         wait_set.wait(timeout_ns)
                     else:  # polling: rcl refuses to wait on an empty set
@@ -222,14 +215,16 @@ class HotPath:
                     if not context.ok():
                         return  # shut down while waiting: publish nothing more
                     for i, timer in enumerate(timers):
-                        if wait_set.is_ready("timer", i):
-                            timer.handle.call_timer()
+                        if wait_set.timer_ready(i):
+                            rclpy_private.call_timer(timer)
                             self._call(timer.callback)
                     self.take_all()
 
     def _call(self, function, *args) -> None:
         """Run a callback; an exception is logged, not raised, unless it is StopNode or the
-        context is shutting down (then the loop ends at its next check)."""
+        context is shutting down (then the loop ends at its next check). The handlers
+        refuse and count bad input without raising, so an exception is a bug: the first
+        is logged with its traceback."""
         try:
             function(*args)
         except StopNode:
@@ -237,22 +232,17 @@ class HotPath:
         except Exception as err:
             if self.node.context.ok():
                 self.handler_errors += 1
-                self.node.get_logger().error(f"callback failed: {err!r}",
+                where = f"\n{traceback.format_exc()}" if self.handler_errors == 1 else ""
+                self.node.get_logger().error(f"callback failed: {err!r}{where}",
                                              throttle_duration_sec=1.0)
 
     def take_all(self) -> int:
         """Hand every queued message to its handler without waiting; return how many."""
         count = 0
         for subscription, handler in self.subscriptions:
-            with subscription.handle:
-                take = subscription.handle.take_message
-                msg_type, raw = subscription.msg_type, subscription.raw
-                while True:
-                    taken = take(msg_type, raw)
-                    if taken is None:
-                        break
-                    self._call(handler, taken[0])  # a bad message must not stop the node
-                    count += 1
+            for message in rclpy_private.take_all(subscription):
+                self._call(handler, message)  # a bad message must not stop the node
+                count += 1
         return count
 
 
@@ -309,7 +299,8 @@ def run_node(make_node, args=None) -> int:
             stopped.append(stop)
         except ExternalShutdownException:
             pass
-        except Exception as err:  # a failed service, timer or parameter callback
+        except Exception as err:  # a failed service, timer or parameter callback: a bug
+            traceback.print_exc()  # to the node's log; its last line stays the one-line reason
             stopped.append(StopNode(1, f"{type(err).__name__}: {err}"))
         finally:
             rclpy.try_shutdown()

@@ -111,19 +111,56 @@ def _run_parameters(request: RunRequest, duration: float) -> dict:
             for node, values in run.items()}
 
 
-@contextlib.contextmanager
-def _signals_ignored():
-    """SIGINT and SIGTERM ignored in the block (only the main thread can set handlers)."""
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
-    saved = {signum: signal.signal(signum, signal.SIG_IGN)
-             for signum in (signal.SIGINT, signal.SIGTERM)}
-    try:
-        yield
-    finally:
-        for signum, handler in saved.items():
+class _StopSignals:
+    """While a run lasts, SIGINT and SIGTERM are only recorded; :meth:`check` raises
+    KeyboardInterrupt(the signal's name) where the run can stop cleanly.
+
+    Raised by a handler, KeyboardInterrupt lands at whatever bytecode the main thread
+    runs, mostly code not written to be cut anywhere: inside rclpy's executor (in a
+    message's ``__init__`` called from rclpy's C++ it comes out as a RuntimeError or a
+    SystemError; in a ``__del__`` it is dropped), between the recorder's take and write
+    (a sample missing from the bag), inside the bag writer (a damaged file), inside
+    subprocess.Popen (a node started and never stopped). A second signal while the run
+    stops is ignored. On leaving, a signal not yet acted on raises KeyboardInterrupt
+    unless an error is on its way. A signal ignored when the run starts stays ignored
+    (a background job of a script inherits SIGINT so, to be left alone by Ctrl-C in the
+    terminal). Only the main thread can set handlers; elsewhere this records nothing.
+    """
+
+    SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+    def __init__(self):
+        self.received: str | None = None
+        self._saved: dict = {}
+
+    def __enter__(self):
+        if threading.current_thread() is threading.main_thread():
+            try:
+                for signum in self.SIGNALS:
+                    if signal.getsignal(signum) != signal.SIG_IGN:
+                        self._saved[signum] = signal.signal(signum, self._record)
+            except BaseException:  # a signal that came just before, under the old handler
+                self._restore()
+                raise
+        return self
+
+    def _record(self, signum, _frame) -> None:
+        if self.received is None:
+            self.received = signal.Signals(signum).name
+
+    def check(self) -> None:
+        if self.received is not None:
+            raise KeyboardInterrupt(self.received)
+
+    def _restore(self) -> None:
+        for signum, handler in self._saved.items():
             signal.signal(signum, handler)
+        self._saved = {}
+
+    def __exit__(self, exc_type, _exc, _tb) -> None:
+        self._restore()
+        if exc_type is None:
+            self.check()
 
 
 class _Child:
@@ -220,7 +257,7 @@ def environment(values: dict[str, str]):
 class _GraphRun:
     """One run: the children, this process's node (and recorder), the phases."""
 
-    def __init__(self, request: RunRequest, progress):
+    def __init__(self, request: RunRequest, progress, stop: _StopSignals):
         import rclpy
         from rclpy.context import Context
         from rclpy.executors import SingleThreadedExecutor
@@ -228,6 +265,7 @@ class _GraphRun:
 
         self.request = request
         self.progress = progress
+        self.stop = stop
         scenario = request.scenario
         self.dt = scenario.plant.dt
         self.dt_ns = dt_to_ns(self.dt)
@@ -281,24 +319,24 @@ class _GraphRun:
     def close(self) -> None:
         """Stop everything this run started; safe to call at any point, and twice.
 
-        A second Ctrl-C or SIGTERM meanwhile is ignored: interrupting this would leave
-        nodes running (stopping them is bounded by stop_children's escalation)."""
-        with _signals_ignored():
-            try:
-                if self.recorder is not None:
-                    self.recorder.close()
-                    self.recorder = None
-            finally:
-                stop_children(self.children)
-                if self.executor is not None:
-                    self.executor.shutdown()
-                if self.node is not None:
-                    self.node.destroy_node()
-                    self.node = None
-                if self.context is not None:
-                    self.context.try_shutdown()
-                self._environment.close()
-                self.lease.release()
+        The bag first gets every message taken so far, then the nodes are stopped. A
+        Ctrl-C or SIGTERM meanwhile does not interrupt this (see _StopSignals): that would
+        leave nodes running or the bag unfinished; stop_children's escalation bounds it."""
+        try:
+            if self.recorder is not None:
+                self.recorder.close()
+                self.recorder = None
+        finally:
+            stop_children(self.children)
+            if self.executor is not None:
+                self.executor.shutdown()
+            if self.node is not None:
+                self.node.destroy_node()
+                self.node = None
+            if self.context is not None:
+                self.context.try_shutdown()
+            self._environment.close()
+            self.lease.release()
 
     def record_aftermath(self) -> None:
         """Realtime, a node other than the plant failed while running: record the others
@@ -325,6 +363,7 @@ class _GraphRun:
         self.executor.spin_once(timeout_sec=timeout)
         if self.recorder is not None:
             self.recorder.drain()
+        self.stop.check()  # here nothing is half done: every message taken is in the bag
         self.check_children()
 
     def wait(self, future, what: str, timeout: float = 10.0):
@@ -567,11 +606,12 @@ def run_graph(request: RunRequest, progress=None) -> dict:
     ``progress(t, duration, real_time_factor)`` is called about every 0.25 s.
     Whatever happens, every process the run started is stopped before this returns.
     """
-    run = _GraphRun(request, progress)
-    try:
-        return run.run()
-    except GraphError:
-        run.record_aftermath()
-        raise
-    finally:
-        run.close()
+    with _StopSignals() as stop:
+        run = _GraphRun(request, progress, stop)
+        try:
+            return run.run()
+        except GraphError:
+            run.record_aftermath()
+            raise
+        finally:
+            run.close()

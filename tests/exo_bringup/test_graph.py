@@ -234,11 +234,18 @@ def _children_of(tmp_path):
     return [int(pid) for pid in found.stdout.split()]
 
 
+def _sigint_as_in_a_terminal():
+    """A terminal's command has SIGINT at its default; a suite run in the background of a
+    script inherits it ignored, and exo run, rightly, keeps ignoring it."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def _start_exo_run(tmp_path, *extra, env=None):
     process = subprocess.Popen(
         [sys.executable, "-m", "exo_cli", "run", "--scenario", "paper_nominal",
          "--duration", "60", "--out", str(tmp_path / "out"), *extra],
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env,
+        preexec_fn=_sigint_as_in_a_terminal)
     deadline = time.monotonic() + 60
     while time.monotonic() < deadline:  # until all four nodes run and the plant has started
         logs = list((tmp_path / "out" / "logs").glob("*.log"))

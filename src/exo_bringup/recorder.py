@@ -51,6 +51,30 @@ def stamp_ns(data: bytes) -> int | None:
     return sec * 1_000_000_000 + nanosec
 
 
+class _Channel:
+    """One recorded topic: its raw subscription, its connection in the bag, its counts."""
+
+    def __init__(self, topic: str, subscription, connection, write):
+        self.topic = topic
+        self.subscription = subscription
+        self.connection = connection
+        self._write = write
+        self.count = 0
+        self.unstamped = 0  # messages without a readable stamp
+        self.last_stamp = 0
+
+    def write(self, data: bytes) -> None:
+        stamp = stamp_ns(data)
+        if stamp is None:
+            # the bag records what was published, also a malformed message (a faulty
+            # node's): at the topic's last stamp, and counted
+            stamp = self.last_stamp
+            self.unstamped += 1
+        self.last_stamp = stamp
+        self._write(self.connection, stamp, data)
+        self.count += 1
+
+
 class BagRecorder:
     """Raw subscriptions on ``node`` (not spun) written to a bag at ``path``."""
 
@@ -66,46 +90,40 @@ class BagRecorder:
         for key, value in custom_data.items():
             self.writer.set_custom_data(key, value)
         self.writer.open()
-        self.counts = {}
         self._channels = []
         for topic, msg_type, type_name, qos in TOPICS:
             connection = self.writer.add_connection(topic, type_name, typestore=typestore)
             deep = QoSProfile(depth=_DEPTH, reliability=qos.reliability,
                               durability=qos.durability)
             subscription = node.create_subscription(msg_type, topic, _unused, deep, raw=True)
-            self._channels.append((subscription, connection, topic))
-            self.counts[topic] = 0
-        self.unstamped = dict.fromkeys(self.counts, 0)  # messages without a readable stamp
-        self._last_stamp = dict.fromkeys(self.counts, 0)
+            self._channels.append(_Channel(topic, subscription, connection, self.writer.write))
+
+    @property
+    def counts(self) -> dict[str, int]:
+        """Messages written per topic."""
+        return {channel.topic: channel.count for channel in self._channels}
+
+    @property
+    def unstamped(self) -> dict[str, int]:
+        """Messages written per topic without a readable stamp."""
+        return {channel.topic: channel.unstamped for channel in self._channels}
 
     def matched(self) -> dict[str, int]:
         """Publishers matched per topic."""
-        return {topic: sub.get_publisher_count() for sub, _, topic in self._channels}
+        return {channel.topic: channel.subscription.get_publisher_count()
+                for channel in self._channels}
 
     def drain(self) -> int:
         """Write every message waiting; return how many."""
         written = 0
-        write = self.writer.write
-        for subscription, connection, topic in self._channels:
-            taken_here, last = 0, self._last_stamp[topic]
-            for data in rclpy_private.take_all(subscription):
-                stamp = stamp_ns(data)
-                if stamp is None:
-                    # the bag records what was published, also a malformed message (a
-                    # faulty node's): at the topic's last stamp, and counted
-                    stamp = last
-                    self.unstamped[topic] += 1
-                last = stamp
-                write(connection, stamp, data)
-                taken_here += 1
-            self._last_stamp[topic] = last
-            self.counts[topic] += taken_here
-            written += taken_here
+        for channel in self._channels:
+            written += rclpy_private.take_all(channel.subscription, channel.write)
         return written
 
     def complete(self, samples: int) -> bool:
         """Every sample of the run, its command and its observer state recorded."""
-        return all(self.counts[topic] >= samples for topic in PER_SAMPLE_TOPICS)
+        counts = self.counts
+        return all(counts[topic] >= samples for topic in PER_SAMPLE_TOPICS)
 
     def close(self) -> None:
         self.drain()

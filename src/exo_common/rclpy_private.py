@@ -123,14 +123,17 @@ def call_timer(timer) -> None:
     timer.handle.call_timer()
 
 
-def take_all(subscription):
-    """Every message queued on ``subscription`` (its serialized bytes if the subscription is
-    raw), without waiting; the handle is held while the messages are handed out."""
+def take_all(subscription, deliver) -> int:
+    """``deliver(message)`` for every message queued on ``subscription`` (its serialized
+    bytes if the subscription is raw), without waiting; how many. The handle is held
+    meanwhile."""
     handle = subscription.handle
     with handle:
         take, msg_type, raw = handle.take_message, subscription.msg_type, subscription.raw
+        count = 0
         while True:
             taken = take(msg_type, raw)
             if taken is None:
-                return
-            yield taken[0]
+                return count
+            deliver(taken[0])
+            count += 1

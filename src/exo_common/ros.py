@@ -9,6 +9,7 @@
 """
 from __future__ import annotations
 
+import functools
 import os
 import sys
 import threading
@@ -172,7 +173,7 @@ class HotPath:
         self.node = node
         self.group = _ServedByHotPath()
         self.poll_period = poll_period
-        self.subscriptions = []   # (subscription, handler)
+        self.subscriptions = []   # (subscription, its handler run through _call)
         self.timers = []
         self.handler_errors = 0   # messages whose handler raised (logged, dropped)
 
@@ -181,7 +182,8 @@ class HotPath:
         subscription = self.node.create_subscription(
             msg_type, topic, handler, qos, raw=raw, callback_group=self.group,
             event_callbacks=SubscriptionEventCallbacks(use_default_callbacks=False))
-        self.subscriptions.append((subscription, handler))
+        # bound once: a wake-up's takes allocate nothing for it
+        self.subscriptions.append((subscription, functools.partial(self._call, handler)))
         return subscription
 
     def timer(self, period: float, callback):
@@ -239,10 +241,8 @@ class HotPath:
     def take_all(self) -> int:
         """Hand every queued message to its handler without waiting; return how many."""
         count = 0
-        for subscription, handler in self.subscriptions:
-            for message in rclpy_private.take_all(subscription):
-                self._call(handler, message)  # a bad message must not stop the node
-                count += 1
+        for subscription, deliver in self.subscriptions:
+            count += rclpy_private.take_all(subscription, deliver)
         return count
 
 

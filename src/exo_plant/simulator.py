@@ -11,6 +11,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from exo_common.errors import Diverged
 from exo_common.params import ParameterError, ParamSpec, period_spec, resolve
 from exo_common.stamps import JOINTS
 
@@ -33,7 +34,7 @@ _DEFAULT = {spec.name.removeprefix("disturbance."): spec.default
             for spec in DISTURBANCE_PARAM_SPECS}
 
 
-class StateDivergedError(ArithmeticError):
+class StateDivergedError(Diverged):
     """The leg's state would become NaN or infinite; step() changed nothing."""
 
 

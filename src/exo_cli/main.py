@@ -9,6 +9,7 @@ is a bug: it keeps its traceback, status 1.
 from __future__ import annotations
 
 import argparse
+import os
 import signal
 import sys
 from pathlib import Path
@@ -381,6 +382,11 @@ def main(argv: list[str] | None = None) -> int:
         return USAGE_ERROR
     except ExoError as err:  # a run that failed; any other exception is a bug: traceback
         print(f"exo: error: {err}", file=sys.stderr)
+        return RUN_FAILED
+    except BrokenPipeError:
+        # the reader of our output went away (`exo scenarios | head`): not an error of ours;
+        # stdout goes to /dev/null so that the interpreter's final flush stays quiet
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return RUN_FAILED
     except KeyboardInterrupt as stop:
         name = stop.args[0] if stop.args else "SIGINT"

@@ -242,12 +242,12 @@ class AdrcController:
         differ when a command missed its tick). See the module docstring for
         the rules on dt, NaN and the first call.
         """
-        ref = reference
+        yd1, dyd1, ddyd1, yd2, dyd2, ddyd2 = reference
         a1, a2 = self.torque if applied is None else applied
         # One test for all eleven inputs: a sum is finite only if every term is
         # (a false alarm needs terms near 1e308, which are not valid input either).
-        if not math.isfinite(q1 + q2 + dt + ref[0] + ref[1] + ref[2] + ref[3] + ref[4]
-                             + ref[5] + a1 + a2):
+        if not math.isfinite(q1 + q2 + dt + yd1 + dyd1 + ddyd1 + yd2 + dyd2 + ddyd2
+                             + a1 + a2):
             raise NonFiniteInputError(
                 f"non-finite input: q=({q1!r}, {q2!r}), dt={dt!r}, reference={reference!r}, "
                 f"applied=({a1!r}, {a2!r})")
@@ -264,8 +264,8 @@ class AdrcController:
             hip.reset(q1)
             knee.reset(q2)
             self._started = True
-        v1 = self._u0(0, hip, ref[0], ref[1], ref[2]) - hip.z3
-        v2 = self._u0(1, knee, ref[3], ref[4], ref[5]) - knee.z3
+        v1 = self._u0(0, hip, yd1, dyd1, ddyd1) - hip.z3
+        v2 = self._u0(1, knee, yd2, dyd2, ddyd2) - knee.z3
         if not (math.isfinite(v1) and math.isfinite(v2)):
             raise DivergenceError(
                 f"observer state is not finite (hip z = {(hip.z1, hip.z2, hip.z3)}, "

@@ -45,6 +45,7 @@ class DiscreteESO:
             raise ValueError("eso.discretization: expected one of "
                              f"{', '.join(DISCRETIZATIONS)}, got {discretization!r}")
         self.discretization = discretization
+        self._zoh = discretization == "zoh"  # the hot path tests a bool, not a string
         self.bandwidth = math.nan
         self._l1 = self._l2 = self._l3 = 0.0
         self.retune(bandwidth)
@@ -67,7 +68,7 @@ class DiscreteESO:
         """Observer gains used for period dt (Lc for zoh, T*L for euler)."""
         if dt != self._gain_dt:
             w0 = self.bandwidth
-            if self.discretization == "zoh":
+            if self._zoh:
                 beta = math.exp(-w0 * dt)
                 one_minus = 1.0 - beta
                 self._l1 = 1.0 - beta ** 3
@@ -84,7 +85,7 @@ class DiscreteESO:
             self.gains(dt)
         l1, l2, l3 = self._l1, self._l2, self._l3
         z1, z2, z3 = self.z1, self.z2, self.z3
-        if self.discretization == "zoh":
+        if self._zoh:
             half_t2 = 0.5 * dt * dt
             p1 = z1 + dt * z2 + half_t2 * (z3 + v_prev)
             p2 = z2 + dt * (z3 + v_prev)

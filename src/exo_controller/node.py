@@ -49,8 +49,9 @@ from exo_trajectory.buffer import ReferenceBuffer
 from exo_trajectory.messages import ReferenceReader
 from exo_trajectory.params import limits_from_params
 
+from . import answer
 from .adrc import AdrcController, ControllerConfig
-from .errors import DivergenceError, NonFiniteInputError
+from .answer import AnswerRules
 from .params import CONTROLLER_NODE_PARAM_SPECS
 from .safety import SafetyMonitor
 
@@ -69,9 +70,7 @@ class ControllerNode(Node):
         self.references = ReferenceReader(self.dt_ns, self.get_logger())
         limits, enforce = limits_from_params(values)
         self.safety = SafetyMonitor(limits, enforce)
-        self._fault_reported = False
-        self._pending_law = None
-        self._last_index = -1
+        self.rules = AnswerRules(self.controller, self.safety, self.dt)
         self._waiting = None  # newest state sample whose reference has not arrived
         self._encoder = JointStateEncoder(JOINTS)
         self._command = b""
@@ -94,7 +93,7 @@ class ControllerNode(Node):
         """Run-time change (already range-checked); raise ParameterError to refuse."""
         with self.lock:
             if name == "controller_type":
-                self._pending_law = value
+                self.rules.switch_at_next_sample(value)
             else:
                 self.controller.retune(name, value)
 
@@ -117,50 +116,36 @@ class ControllerNode(Node):
 
     def _answer(self, sample) -> None:
         index, position, velocity, effort = sample
-        sec, nanosec = divmod(index * self.dt_ns, 1_000_000_000)
-        if index <= self._last_index:
-            if index == self._last_index and self._command:
-                self.command_pub.publish(self._command)  # the plant asks again
-            elif index < self._last_index:
-                self.guard.refuse("stamp_backwards")
-            return
-        ref = self.reference.get(index)
-        if ref is None:
-            self._waiting = sample
-            return
-        dt = (index - self._last_index) * self.dt if self._last_index >= 0 else self.dt
-        self.reference.discard_before(index)  # never asked for again, whatever follows
         # a driver that sends no velocity gets its positions checked only
         v1, v2 = velocity if len(velocity) == 2 else (0.0, 0.0)
-        if not self.safety.check(index * self.dt, position[0], position[1], v1, v2):
-            self._last_index = index
-            self._command = self._encoder.encode(sec, nanosec, (), (), (0.0, 0.0))
-            self.command_pub.publish(self._command)  # safe torque off, latched
-            if not self._fault_reported:
-                self._fault_reported = True
-                self.get_logger().error(f"safety fault at t = {self.safety.fault_time:.3f} s: "
-                                        f"{self.safety.fault}; commanding zero torque")
-                self._publish_diagnostics()
+        rules = self.rules
+        code = rules.answer(index, position[0], position[1], v1, v2,
+                            self.reference.get(index), effort)
+        if code < answer.FAILED:
+            if code == answer.REPEAT:
+                self.command_pub.publish(self._command)  # the plant asks again
+            elif code == answer.BACKWARDS:
+                self.guard.refuse("stamp_backwards")
+            else:
+                self._waiting = sample
             return
-        switched_from = None
-        if self._pending_law is not None:
-            switched_from = self.controller.torque
-            self.controller.switch(self._pending_law)
-            self._pending_law = None
-        try:
-            u1, u2 = self.controller.compute(position[0], position[1], ref, dt, effort)
-        except (NonFiniteInputError, DivergenceError) as err:
-            self.get_logger().error(f"sample {index}: {err}", throttle_duration_sec=1.0)
+        self.reference.discard_before(index)  # never asked for again, whatever follows
+        if code == answer.FAILED:
+            self.get_logger().error(f"sample {index}: {rules.error}", throttle_duration_sec=1.0)
             return
-        self._last_index = index
-        self._command = self._encoder.encode(sec, nanosec, (), (), (u1, u2))
+        sec, nanosec = divmod(index * self.dt_ns, 1_000_000_000)
+        self._command = self._encoder.encode(sec, nanosec, (), (), rules.torque)
         self.command_pub.publish(self._command)
-        if self.observer_pub is not None:
+        if code == answer.FAULTED:  # safe torque off from here on, latched
+            self.get_logger().error(f"safety fault at t = {self.safety.fault_time:.3f} s: "
+                                    f"{self.safety.fault}; commanding zero torque")
+            self._publish_diagnostics()
+        elif code != answer.SAFE_OFF and self.observer_pub is not None:
             hip, knee = self.controller.observers
             self.observer_pub.publish(self._encoder.encode(
                 sec, nanosec, (hip.z1, knee.z1), (hip.z2, knee.z2), (hip.z3, knee.z3)))
-        if switched_from is not None:
-            self._report_switch(index, (u1 - switched_from[0], u2 - switched_from[1]))
+        if code == answer.SWITCHED:
+            self._report_switch(index, rules.torque_step)
 
     def _publish_diagnostics(self) -> None:
         safety = DiagnosticStatus(
@@ -173,7 +158,7 @@ class ControllerNode(Node):
         report = DiagnosticArray(status=[
             input_status("exo_controller", self.guard,
                          {"refused_reference": self.references.refused}), safety])
-        set_stamp(report.header.stamp, max(self._last_index, 0), self.dt_ns)
+        set_stamp(report.header.stamp, max(self.rules.last_index, 0), self.dt_ns)
         self.diagnostics_pub.publish(report)
 
     def _on_diagnostics_timer(self) -> None:
@@ -184,7 +169,7 @@ class ControllerNode(Node):
         with self.lock:
             hip, knee = self.controller.saturated_ticks
             status = {"controller_type": self.controller.controller_type,
-                      "answered_samples": self._last_index + 1,
+                      "answered_samples": self.rules.last_index + 1,
                       "saturated_ticks": {"hip": hip, "knee": knee},
                       "safety_fault": ({"time": self.safety.fault_time,
                                         "reason": self.safety.fault}

@@ -31,34 +31,35 @@ class MetricsAccumulator:
         self.reset()
 
     def reset(self) -> None:
+        # one float attribute per sum and joint: the cheapest update the interpreter has
         self.samples = 0
-        self._abs_e = [0.0, 0.0]
-        self._sq_e = [0.0, 0.0]
-        self._abs_u = [0.0, 0.0]
-        self._max_e = [0.0, 0.0]
-        self._tv = [0.0, 0.0]
-        self._u_prev = [0.0, 0.0]
+        self._abs_e1 = self._abs_e2 = 0.0
+        self._sq_e1 = self._sq_e2 = 0.0
+        self._abs_u1 = self._abs_u2 = 0.0
+        self._max_e1 = self._max_e2 = 0.0
+        self._tv1 = self._tv2 = 0.0
+        self._u_prev1 = self._u_prev2 = 0.0
 
     def update(self, e1: float, e2: float, u1: float, u2: float) -> None:
         """Add one sample of error (rad) and applied torque (N m) per joint."""
         if not math.isfinite(e1 + e2 + u1 + u2):
             raise ValueError(f"non-finite sample: e = ({e1!r}, {e2!r}), u = ({u1!r}, {u2!r})")
         a1, a2 = abs(e1), abs(e2)
-        self._abs_e[0] += a1
-        self._abs_e[1] += a2
-        self._sq_e[0] += e1 * e1
-        self._sq_e[1] += e2 * e2
-        self._abs_u[0] += abs(u1)
-        self._abs_u[1] += abs(u2)
-        if a1 > self._max_e[0]:
-            self._max_e[0] = a1
-        if a2 > self._max_e[1]:
-            self._max_e[1] = a2
+        self._abs_e1 += a1
+        self._abs_e2 += a2
+        self._sq_e1 += e1 * e1
+        self._sq_e2 += e2 * e2
+        self._abs_u1 += abs(u1)
+        self._abs_u2 += abs(u2)
+        if a1 > self._max_e1:
+            self._max_e1 = a1
+        if a2 > self._max_e2:
+            self._max_e2 = a2
         if self.samples:
-            self._tv[0] += abs(u1 - self._u_prev[0])
-            self._tv[1] += abs(u2 - self._u_prev[1])
-        self._u_prev[0] = u1
-        self._u_prev[1] = u2
+            self._tv1 += abs(u1 - self._u_prev1)
+            self._tv2 += abs(u2 - self._u_prev2)
+        self._u_prev1 = u1
+        self._u_prev2 = u2
         self.samples += 1
 
     @property
@@ -68,14 +69,16 @@ class MetricsAccumulator:
     def result(self) -> dict[str, dict[str, float]]:
         """{joint: {index: value}}; every index is 0 before the first sample."""
         n = self.samples
+        sums = ((self._abs_e1, self._sq_e1, self._abs_u1, self._max_e1, self._tv1),
+                (self._abs_e2, self._sq_e2, self._abs_u2, self._max_e2, self._tv2))
         out = {}
-        for i, joint in enumerate(JOINTS):
+        for joint, (abs_e, sq_e, abs_u, max_e, tv) in zip(JOINTS, sums, strict=True):
             out[joint] = {
-                "rmse": math.sqrt(self._sq_e[i] / n) if n else 0.0,
-                "iae": self._abs_e[i] * self.dt,
-                "ise": self._sq_e[i] * self.dt,
-                "iau": self._abs_u[i] * self.dt,
-                "max_abs_error": self._max_e[i],
-                "tv_u": self._tv[i] / (n * self.dt) if n else 0.0,
+                "rmse": math.sqrt(sq_e / n) if n else 0.0,
+                "iae": abs_e * self.dt,
+                "ise": sq_e * self.dt,
+                "iau": abs_u * self.dt,
+                "max_abs_error": max_e,
+                "tv_u": tv / (n * self.dt) if n else 0.0,
             }
         return out

@@ -1,47 +1,22 @@
 """ROS 2 node ``exo_plant``: the simulated exoskeleton on /joint_states.
 
-Publishes ``/joint_states`` (sensor_msgs/JointState: names hip, knee; position,
-velocity, and effort = the torque applied up to that sample) stamped with the
-sample time k dt, and ``/clock`` every ``clock_period`` and at the last sample. Subscribes
-``/joint_command`` (effort = torque [hip, knee], stamped with the sample it
-answers).
-
-``lockstep``: sample k+1 is integrated and published when the command for
-sample k arrives, so a run is deterministic. If it does not come within
-``lockstep.resend_period`` the sample is published again (the controller answers
-a repeated sample with its command again); after ``lockstep.command_timeout``
-the node ends with an error. With ``lockstep.hold_at`` = T the plant stops
-before publishing the first sample at or after T, publishes /clock at that
-sample's time and waits for ``~/resume``: the orchestrator changes parameters
-there, so a change lands exactly on that sample.
-
-``realtime``: a 1 kHz wall-clock timer integrates with the latest command held
-and publishes. Sample 1 is due at the timer's period in which the first tick
-comes and sample k (k - 1) dt later on the monotonic clock: a wake-up that comes
-after a missed period integrates and publishes every sample that is due, so
-sample time stays locked to wall time (more than 1 s behind, the node ends with
-an error). The node measures tick gaps, lateness, state-to-command latency,
-commands that came after their tick and ticks that had no fresh command. A
-watchdog cuts the torque to zero from the first tick after ``command_timeout``
-without a fresh command (safe torque off), and counts those ticks; it judges
-each sample at its due time.
-
-Commands that are malformed, for unknown joints, of the wrong size, non-finite
-or stamped before the newest one are refused, counted and never applied; the
-counts go out on /diagnostics every second.
-
-Services: ``~/start`` (std_srvs/Trigger) begins the run once the start point is
-known; ``~/resume`` continues from a hold; ``~/timing`` returns the timing
-figures as JSON in the message.
-With ``initial_state: reference`` the start point is the first sample of
-/exo/reference.
+Publishes ``/joint_states`` (names hip, knee; position, velocity, and effort = the torque
+applied up to that sample) stamped k dt, and ``/clock`` every ``clock_period``, at the last
+sample and at a hold. Subscribes ``/joint_command`` (effort = torque [hip, knee], stamped
+with the sample it answers). ``mode`` lockstep: the command for sample k integrates and
+publishes k+1 (resend, give-up and ``lockstep.hold_at`` as exo_plant.stepping says);
+realtime: a 1 kHz timer integrates every sample that is due with the latest command held,
+under the watchdog (``command_timeout``). Refused commands (exo_common.guard, or stamped
+out of turn) are counted, never applied, and reported on /diagnostics every second.
+Services (std_srvs/Trigger): ``~/start`` once the start point is known (``initial_state:
+reference``: the first sample of /exo/reference), ``~/resume`` from a hold, ``~/timing``
+(exo_plant.timing's figures, JSON).
 
 Run: ``python -m exo_plant.node --ros-args --params-file config/exo_defaults.yaml``.
 """
 from __future__ import annotations
 
 import json
-import math
 import threading
 import time
 
@@ -70,73 +45,56 @@ from exo_common.ros import (
     run_node,
     set_stamp,
 )
-from exo_common.stamps import dt_to_ns
+from exo_common.stamps import dt_to_ns, first_sample_at
 from exo_trajectory.messages import ReferenceReader
 
+from . import stepping
 from .params import PLANT_NODE_PARAM_SPECS
 from .simulator import JOINTS, PlantConfig, PlantSimulator, StateDivergedError
-from .timing import TickSchedule, TimingStats
+from .timing import TimingStats
 from .watchdog import CommandWatchdog
 
-# realtime: a plant this far behind its schedule (a stopped or starved process) ends the
-# run instead of publishing the whole gap in one burst
-MAX_LAG_S = 1.0
+_REFUSED = {stepping.AHEAD: "stamp_ahead", stepping.BACKWARDS: "stamp_backwards"}
 
 
 class PlantNode(Node):
     def __init__(self, **kwargs):
         super().__init__("exo_plant", **kwargs)
         self.lock = threading.Lock()
-        self._hold_index = -1
         values = declare_from_specs(self, PLANT_NODE_PARAM_SPECS, self._on_parameter)
         core = {spec.name for spec in PlantConfig.SPECS}
         self.config = PlantConfig.from_params({k: v for k, v in values.items() if k in core})
-        self.mode = values["mode"]
-        self.dt_ns = dt_to_ns(self.config.dt)
-        self.samples = int(round(values["duration"] / self.config.dt))
-        self.clock_every = max(1, int(round(values["clock_period"] / self.config.dt)))
+        self.mode, dt = values["mode"], self.config.dt
+        self.dt_ns = dt_to_ns(dt)
+        self.clock_every = max(1, int(round(values["clock_period"] / dt)))
         self.resend_period = values["lockstep.resend_period"]
         self.command_timeout = values["lockstep.command_timeout"]
-        self.watchdog = CommandWatchdog(values["command_timeout"], self.config.dt)
+        self.watchdog = CommandWatchdog(values["command_timeout"], dt)
         self.guard = MessageGuard(self.dt_ns, need_position=False, need_effort=True)
-        self._last_command_time = 0.0
         self.sim = PlantSimulator.from_config(self.config)
+        samples = int(round(values["duration"] / dt))
+        self.timing = TimingStats(samples)
+        self.rules = (stepping.RealtimeRules(self.sim, samples, self.watchdog, self.timing)
+                      if self.mode == "realtime" else stepping.LockstepRules(self.sim, samples))
         self._on_parameter("lockstep.hold_at", values["lockstep.hold_at"])
-        self.held = False
-
-        self.start_point = None
         self.references = ReferenceReader(self.dt_ns, self.get_logger())
+        self.start_point, self._reference_sub = None, None
         if self.config.initial_state == "explicit":
             self.start_point = (self.config.initial_position, self.config.initial_velocity)
-            self._reference_sub = None
         else:
             self._reference_sub = self.create_subscription(
                 JointTrajectory, "/exo/reference", self._on_reference, REFERENCE_QOS)
-
         self.state_pub = hot_publisher(self, JointState, "/joint_states", STATE_QOS)
         self.clock_pub = self.create_publisher(Clock, "/clock", CLOCK_QOS)
         self.hot_path = HotPath(self)
         self.hot_path.subscribe(JointState, "/joint_command", self._on_command, COMMAND_QOS)
-        self.create_service(Trigger, "~/start", self._on_start)
-        self.create_service(Trigger, "~/resume", self._on_resume)
+        for service, handler in (("~/start", self._on_start), ("~/resume", self._on_resume),
+                                 ("~/timing", self._on_timing)):
+            self.create_service(Trigger, service, handler)
         self.diagnostics_pub = self.create_publisher(DiagnosticArray, "/diagnostics", REPORT_QOS)
         self.create_timer(1.0, self._on_diagnostics_timer,
                           clock=RosClock(clock_type=ClockType.STEADY_TIME))
-        self.create_service(Trigger, "~/timing", self._on_timing)
-
-        self._encoder = JointStateEncoder(JOINTS)
-        self._clock_msg = Clock()
-        self.applied = (0.0, 0.0)
-        self.running = False
-        self.finished = False
-        self.timing = TimingStats(self.samples)
-        self._last_publish = 0.0
-        self._waiting_since = 0.0
-        self._latest_command = (-1, 0.0, 0.0)  # (sample index, hip, knee)
-        self._timer = None
-        self._schedule: TickSchedule | None = None
-        self._timer_origin = 0.0
-        self._torque_off = False
+        self._encoder, self._clock_msg, self._timer = JointStateEncoder(JOINTS), Clock(), None
 
     def _on_parameter(self, name: str, value) -> None:
         if name == "lockstep.command_timeout":
@@ -145,97 +103,54 @@ class PlantNode(Node):
             self.watchdog.timeout = value
         elif name == "lockstep.resend_period":
             self.resend_period = value
-        elif name == "lockstep.hold_at":
+        elif name == "lockstep.hold_at" and self.mode == "lockstep":
             with self.lock:
-                self._hold_index = (-1 if value < 0.0
-                                    else math.ceil(value / self.config.dt - 1e-9))
+                self.rules.hold_index = (-1 if value < 0.0
+                                         else first_sample_at(value, self.config.dt))
 
-    # -- start ---------------------------------------------------------------
+    # -- start and end -------------------------------------------------------
     def _on_reference(self, msg: JointTrajectory) -> None:
-        if self.start_point is not None:
-            return
-        chunk = self.references.read(msg)
-        if chunk is None or chunk[0] != 0 or not chunk[1]:
-            return
-        first = chunk[1][0]
-        self.start_point = ((first[0], first[3]), (0.0, 0.0))
+        chunk = None if self.start_point is not None else self.references.read(msg)
+        if chunk is not None and chunk[0] == 0 and chunk[1]:
+            first = chunk[1][0]
+            self.start_point = ((first[0], first[3]), (0.0, 0.0))
 
     def _on_start(self, _request, response):
         with self.lock:
-            return self._start(response)
-
-    def _start(self, response):
-        if self.running:
-            # a repeated request (the caller did not get the first reply) is not an error
-            response.success, response.message = True, "already running"
-        elif self.finished:
-            response.success, response.message = False, "the run has ended"
-        elif self.start_point is None:
-            response.success = False
-            response.message = ("waiting for the first /exo/reference sample "
-                                "(initial_state: reference)")
-        else:
-            self.sim.reset(*self.start_point)
-            if self._reference_sub is not None:
-                self.destroy_subscription(self._reference_sub)
-                self._reference_sub = None
-            self.running = True
-            self._publish_state()
-            if self.mode == "realtime":
-                # rcl's timer fires at multiples of dt after its creation: the schedule
-                # takes that phase, so a wake-up never comes a moment before its sample
-                self._timer_origin = time.perf_counter()
-                self._timer = self.hot_path.timer(self.config.dt, self._tick)
+            response.success = not self.rules.finished and self.start_point is not None
+            if self.rules.running:  # a repeated request (the first reply was lost)
+                response.message = "already running"
+            elif self.rules.finished:
+                response.message = "the run has ended"
+            elif self.start_point is None:
+                response.message = ("waiting for the first /exo/reference sample "
+                                    "(initial_state: reference)")
             else:
-                self._timer = self.create_timer(min(self.resend_period, 0.05), self._watch)
-            response.success, response.message = True, f"{self.mode} run of {self.samples} samples"
+                self.sim.reset(*self.start_point)
+                if self._reference_sub is not None:
+                    self.destroy_subscription(self._reference_sub)
+                    self._reference_sub = None
+                self._publish_state()
+                # realtime: rcl's timer fires at multiples of dt after its creation, now; the
+                # schedule takes that phase, so a wake-up never comes before its sample
+                self.rules.start(time.perf_counter())
+                self._timer = (self.hot_path.timer(self.config.dt, self._tick)
+                               if self.mode == "realtime" else
+                               self.create_timer(min(self.resend_period, 0.05), self._watch))
+                response.message = f"{self.mode} run of {self.rules.samples} samples"
         return response
-
-    # -- publishing ----------------------------------------------------------
-    def _publish_state(self) -> None:
-        sim = self.sim
-        sec, nanosec = divmod(sim.k * self.dt_ns, 1_000_000_000)
-        self.state_pub.publish(self._encoder.encode(
-            sec, nanosec, (sim.q1, sim.q2), (sim.dq1, sim.dq2), self.applied))
-        now = time.perf_counter()
-        self._last_publish = self._waiting_since = now
-        self.timing.published(sim.k, now)
-        if sim.k % self.clock_every == 0 or sim.k == self.samples - 1:
-            self._clock_msg.clock.sec, self._clock_msg.clock.nanosec = sec, nanosec
-            self.clock_pub.publish(self._clock_msg)
-
-    def _advance(self, tau1: float, tau2: float) -> None:
-        try:
-            self.sim.step(tau1, tau2)
-        except StateDivergedError as err:
-            self._finish()
-            raise StopNode(1, f"{err}; ending the run") from None
-        self.applied = (tau1, tau2)
-        if self.sim.k >= self.samples:
-            self._finish()
-        elif self.sim.k == self._hold_index and self.mode == "lockstep":
-            self.held = True
-            self._hold_index = -1
-            sec, nanosec = divmod(self.sim.k * self.dt_ns, 1_000_000_000)
-            self._clock_msg.clock.sec, self._clock_msg.clock.nanosec = sec, nanosec
-            self.clock_pub.publish(self._clock_msg)  # tells the orchestrator where it holds
-        else:
-            self._publish_state()
 
     def _on_resume(self, _request, response):
         with self.lock:
-            if not self.held:
-                response.success, response.message = False, "not holding"
-            else:
-                self.held = False
+            response.success = self.mode == "lockstep" and self.rules.resume(time.perf_counter())
+            if response.success:
                 self._publish_state()
-                response.success = True
-                response.message = f"resumed at sample {self.sim.k}"
+            response.message = (f"resumed at sample {self.sim.k}" if response.success
+                                else "not holding")
         return response
 
     def _finish(self) -> None:
-        self.running = False
-        self.finished = True
+        self.rules.stop()
         if self._timer is not None:
             # cancel, not destroy: the timer may belong to the other thread's wait set;
             # the node destroys it at shutdown
@@ -244,95 +159,77 @@ class PlantNode(Node):
                 self.hot_path.cancel_timer(self._timer)
             self._timer = None
 
-    # -- commands ------------------------------------------------------------
+    def _stop(self, reason: str) -> StopNode:
+        self._finish()
+        return StopNode(1, f"{reason}; ending the run")
+
+    # -- the run -------------------------------------------------------------
+    def _publish_state(self) -> None:
+        sim = self.sim
+        sec, nanosec = divmod(sim.k * self.dt_ns, 1_000_000_000)
+        self.state_pub.publish(self._encoder.encode(
+            sec, nanosec, (sim.q1, sim.q2), (sim.dq1, sim.dq2), self.rules.applied))
+        self.timing.published(sim.k, time.perf_counter())
+        if sim.k % self.clock_every == 0 or sim.k == self.rules.samples - 1:
+            self._publish_clock()
+
+    def _publish_clock(self) -> None:
+        clock = self._clock_msg.clock
+        clock.sec, clock.nanosec = divmod(self.sim.k * self.dt_ns, 1_000_000_000)
+        self.clock_pub.publish(self._clock_msg)
+
     def _on_command(self, data: bytes) -> None:
         with self.lock:
-            self._command(data)
-
-    def _command(self, data: bytes) -> None:
-        if not self.running:
-            return
-        command = self.guard.read(data)
-        if command is None:
-            return  # refused and counted; never applied
-        index, _position, _velocity, (tau1, tau2) = command
-        if index > self.sim.k:
-            self.guard.refuse("stamp_ahead")  # answers a sample not published yet
-            return
-        if self.mode == "lockstep":
-            if index == self.sim.k:
-                self._advance(tau1, tau2)
-            elif index < self.sim.k - 1:  # older than a repeated answer to a resent sample
-                self.guard.refuse("stamp_backwards")
-            return
-        now = time.perf_counter()
-        self.timing.command(index, now, current=self.sim.k)
-        if index > self._latest_command[0]:
-            self._latest_command = (index, tau1, tau2)
-            self._last_command_time = now
-        else:
-            self.guard.refuse("stamp_backwards")
+            command = self.rules.running and self.guard.read(data)
+            if not command:
+                return  # not running, or refused and counted; never applied
+            try:
+                outcome = self.rules.command(command[0], command[3], time.perf_counter())
+            except StateDivergedError as err:
+                raise self._stop(str(err)) from None
+            if outcome == stepping.PUBLISH:
+                self._publish_state()
+            elif outcome == stepping.HOLD:
+                self._publish_clock()  # tells the orchestrator where it holds
+            elif outcome == stepping.FINISHED:
+                self._finish()
+            elif outcome in _REFUSED:
+                self.guard.refuse(_REFUSED[outcome])
 
     def _watch(self) -> None:
         """Lockstep: publish the waiting sample again; give up after the timeout."""
         with self.lock:
-            self._resend_or_give_up()
-
-    def _resend_or_give_up(self) -> None:
-        if not self.running or self.held:
-            return
-        now = time.perf_counter()
-        if now - self._waiting_since > self.command_timeout:
-            self._finish()
-            raise StopNode(1, f"no /joint_command for sample {self.sim.k} (t = "
-                              f"{self.sim.time:.3f} s) within lockstep.command_timeout = "
-                              f"{self.command_timeout:g} s; ending the run")
-        if now - self._last_publish > self.resend_period:
-            waiting = self._waiting_since
-            self._publish_state()
-            self._waiting_since = waiting
+            verdict = self.rules.watch(time.perf_counter(), self.resend_period,
+                                       self.command_timeout)
+            if verdict == stepping.RESEND:
+                self._publish_state()
+            elif verdict == stepping.GIVE_UP:
+                raise self._stop(f"no /joint_command for sample {self.sim.k} (t = "
+                                 f"{self.sim.time:.3f} s) within lockstep.command_timeout = "
+                                 f"{self.command_timeout:g} s")
 
     def _tick(self) -> None:
-        """Realtime: integrate every sample that is due, the latest command held, and publish."""
+        """Realtime: integrate and publish every sample that is due."""
         with self.lock:
-            now = time.perf_counter()
-            if self._schedule is None:
-                # the wait loop may take up the new timer several periods after ~/start
-                self._schedule = TickSchedule.for_timer(self._timer_origin, now, self.config.dt)
-                self._last_command_time = now
-            due = self._schedule.due(now)
-            behind = (due - self.sim.k) * self.config.dt
-            if behind > MAX_LAG_S:
-                self._finish()
-                raise StopNode(1, f"the plant fell {behind:.3f} s behind its realtime schedule "
-                                  f"at t = {self.sim.time:.3f} s (more than {MAX_LAG_S:g} s: "
-                                  "was the process stopped?); ending the run")
-            while self.running and self.sim.k < due:
-                self._realtime_step(now)
-
-    def _realtime_step(self, now: float) -> None:
-        expected = self.sim.k  # the command that answers the sample published last
-        index, tau1, tau2 = self._latest_command
-        deadline = self._schedule.deadline(expected + 1)
-        self.timing.tick(now, deadline, fresh=index == expected)
-        why = self.watchdog.verdict(deadline, self._last_command_time, expected, index)
-        torque_off = why is not None
-        if torque_off:
-            tau1 = tau2 = 0.0
-            self.timing.watchdog_ticks += 1
-        if torque_off != self._torque_off:  # logged on a change only, never per tick
-            self._torque_off = torque_off
-            if torque_off:
-                why = (f"no /joint_command for {deadline - self._last_command_time:.3f} s"
-                       if why == "silent" else
-                       f"the newest /joint_command answers sample {index}")
-                self.get_logger().warning(
-                    f"safe torque off at sample {expected + 1} (t = {self.sim.time:.3f} s): "
-                    f"{why}; command_timeout = {self.watchdog.timeout:g} s")
-            else:
-                self.get_logger().info(f"fresh /joint_command at t = {self.sim.time:.3f} s: "
-                                       "torque restored")
-        self._advance(tau1, tau2)
+            rules, now = self.rules, time.perf_counter()
+            due = rules.due(now)
+            if due == stepping.FELL_BEHIND:
+                raise self._stop(f"the plant fell {rules.lag:.3f} s behind its realtime "
+                                 f"schedule at t = {self.sim.time:.3f} s (more than "
+                                 f"{stepping.MAX_LAG_S:g} s: was the process stopped?)")
+            for _ in range(due):
+                try:
+                    change = rules.step(now)
+                except StateDivergedError as err:
+                    raise self._stop(str(err)) from None
+                if change != stepping.KEPT:  # logged on a change only, never per tick
+                    log = self.get_logger()
+                    (log.info if change == stepping.RESTORED else log.warning)(
+                        rules.describe(change))
+                if rules.finished:
+                    self._finish()
+                    return
+                self._publish_state()
 
     def _on_diagnostics_timer(self) -> None:
         with self.lock:

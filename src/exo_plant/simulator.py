@@ -143,6 +143,12 @@ class PlantSimulator:
         disturbance = disturbance or Disturbance()
         self.disturbance = disturbance
         self._disturbance_start = disturbance.acts_from(dt)
+        self._payload = disturbance.type == "payload"  # else d does not depend on q
+        self._constant_disturbance = disturbance.torque(model, 0.0, 0.0)
+        self._accel, self._disturbance_torque = model.accel, disturbance.torque
+        self._h = dt / substeps  # the RK4 step and its fractions, as step() uses them
+        self._half_h = 0.5 * self._h
+        self._sixth_h = self._h / 6.0
         self.reset((0.0, 0.0), (0.0, 0.0))
 
     @classmethod
@@ -168,36 +174,33 @@ class PlantSimulator:
         Raises StateDivergedError, the state unchanged, when the new state is not
         finite (a diverging closed loop, or a non-finite torque)."""
         active = self.k * self.dt >= self._disturbance_start
-        payload = active and self.disturbance.type == "payload"
-        if active and not payload:
-            d1, d2 = self.disturbance.torque(self.model, 0.0, 0.0)
-        else:
-            d1 = d2 = 0.0
-        accel = self.model.accel
-        torque = self.disturbance.torque
-        model = self.model
-        h = self.dt / self.substeps
-        half = 0.5 * h
+        payload = active and self._payload
+        d1, d2 = self._constant_disturbance if active and not payload else (0.0, 0.0)
+        net1, net2 = tau1 - d1, tau2 - d2  # the generalised force u - d, changed by a payload
+        accel, torque, model = self._accel, self._disturbance_torque, self.model
+        h, half, sixth = self._h, self._half_h, self._sixth_h
         q1, q2, v1, v2 = self.q1, self.q2, self.dq1, self.dq2
         try:  # math's functions refuse an infinite angle: the state has diverged
             for _ in range(self.substeps):
                 if payload:
                     d1, d2 = torque(model, q1, q2)
-                a1, a2 = accel(q1, q2, v1, v2, tau1 - d1, tau2 - d2)
+                    net1, net2 = tau1 - d1, tau2 - d2
+                a1, a2 = accel(q1, q2, v1, v2, net1, net2)
                 k1v1, k1v2 = v1 + half * a1, v2 + half * a2
                 if payload:
                     d1, d2 = torque(model, q1 + half * v1, q2 + half * v2)
-                b1, b2 = accel(q1 + half * v1, q2 + half * v2, k1v1, k1v2, tau1 - d1, tau2 - d2)
+                    net1, net2 = tau1 - d1, tau2 - d2
+                b1, b2 = accel(q1 + half * v1, q2 + half * v2, k1v1, k1v2, net1, net2)
                 k2v1, k2v2 = v1 + half * b1, v2 + half * b2
                 if payload:
                     d1, d2 = torque(model, q1 + half * k1v1, q2 + half * k1v2)
-                c1, c2 = accel(q1 + half * k1v1, q2 + half * k1v2, k2v1, k2v2,
-                               tau1 - d1, tau2 - d2)
+                    net1, net2 = tau1 - d1, tau2 - d2
+                c1, c2 = accel(q1 + half * k1v1, q2 + half * k1v2, k2v1, k2v2, net1, net2)
                 k3v1, k3v2 = v1 + h * c1, v2 + h * c2
                 if payload:
                     d1, d2 = torque(model, q1 + h * k2v1, q2 + h * k2v2)
-                e1, e2 = accel(q1 + h * k2v1, q2 + h * k2v2, k3v1, k3v2, tau1 - d1, tau2 - d2)
-                sixth = h / 6.0
+                    net1, net2 = tau1 - d1, tau2 - d2
+                e1, e2 = accel(q1 + h * k2v1, q2 + h * k2v2, k3v1, k3v2, net1, net2)
                 q1 += sixth * (v1 + 2.0 * k1v1 + 2.0 * k2v1 + k3v1)
                 q2 += sixth * (v2 + 2.0 * k1v2 + 2.0 * k2v2 + k3v2)
                 v1 += sixth * (a1 + 2.0 * b1 + 2.0 * c1 + e1)

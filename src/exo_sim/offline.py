@@ -1,15 +1,19 @@
 """The offline engine: the closed loop of the four cores, without ROS.
 
-Per sample k (t = k dt), exactly what the graph does in lockstep:
+Per sample k (t = k dt), exactly what the graph does in lockstep, through the rule objects
+the nodes obey (exo_controller.answer, exo_plant.stepping):
 
 1. the plant's sample k: (q, q') at t and the torque applied up to t, u_(k-1)
    (zero at k = 0), which is what /joint_states carries;
 2. the metrics take e_k = yd(t) - q and that torque;
 3. the reference (yd, yd', yd'') at t is sampled;
-4. the controller turns (q, reference) into torque u_k (saturated);
-5. the plant integrates over [t, t + dt) with u_k held.
+4. the controller's answer rules turn that sample and the reference into torque u_k
+   (saturated; zero after a safety fault);
+5. the plant's lockstep rules take u_k as the command for sample k: the plant integrates
+   over [t, t + dt) with u_k held.
 
-Switches ``(time, controller_type)`` act at the first sample with t >= time.
+Switches ``(time, controller_type)`` act at the first sample with t >= time: as the
+orchestrator does it, the plant holds at that sample, the law is set, the plant resumes.
 """
 from __future__ import annotations
 
@@ -19,10 +23,13 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from exo_common.stamps import first_sample_at
 from exo_controller.adrc import CONTROLLER_TYPES, AdrcController
+from exo_controller.answer import ANSWERED, FAILED, SWITCHED, AnswerRules
 from exo_controller.safety import SafetyMonitor
 from exo_metrics.accumulator import MetricsAccumulator
 from exo_plant.simulator import PlantSimulator
+from exo_plant.stepping import HOLD, LockstepRules
 from exo_trajectory.limits import Violation, sampled_limit_violations
 from exo_trajectory.params import limits_from_params
 
@@ -93,11 +100,6 @@ class RunResult:
         }
 
 
-def first_sample_at(time_s: float, dt: float) -> int:
-    """The first sample at or after ``time_s``: where a switch acts (offline and graph)."""
-    return int(math.ceil(time_s / dt - 1e-9))
-
-
 def check_switches(switches, dt: float, samples: int) -> None:
     """Refuse a switch that would act at the first sample or after the last one."""
     for switch in switches:
@@ -150,48 +152,52 @@ def run_offline(scenario: Scenario, controller_type: str | None = None,
     law = controller_type or scenario.controller.controller_type
     controller = AdrcController(scenario.controller.gains, law,
                                 scenario.controller.nominal_model, dt)
+    rules = AnswerRules(controller, safety, dt)
     plant = PlantSimulator.from_config(scenario.plant)
     plant.reset(*initial_state(scenario, profile))
+    lockstep = LockstepRules(plant, samples)
     metrics = MetricsAccumulator(dt)
     check_switches(switches, dt, samples)
-    pending = by_sample(switches, dt)[::-1]  # the next group last, for pop()
+    pending = by_sample(switches, dt)
+    switching = ()  # the switches set at the last hold, reported at the next answer
     switch_log = []
-    next_switch = pending[-1][0] if pending else samples
+    # as the orchestrator does: hold at each switch's sample, switch, resume
+    lockstep.hold_index = pending[0][0] if pending else -1
+    lockstep.start(0.0)
     report_every = max(1, int(round(1.0 / dt)))
 
-    compute = controller.compute
+    answer = rules.answer
+    command = lockstep.command
     update = metrics.update
-    step = plant.step
-    applied1 = applied2 = 0.0
     errors = [] if trace else None
     for first in range(0, samples, REFERENCE_BLOCK):
         for k, ref in enumerate(reference[first:first + REFERENCE_BLOCK].tolist(), first):
-            t = k * dt
+            # the plant's sample k, as /joint_states carries it
             q1, q2 = plant.q1, plant.q2
+            applied = a1, a2 = lockstep.applied
             e1, e2 = ref[0] - q1, ref[3] - q2
-            update(e1, e2, applied1, applied2)
+            update(e1, e2, a1, a2)
             if errors is not None:
                 errors.append((e1, e2))
-            if not safety.check(t, q1, q2, plant.dq1, plant.dq2):
-                u1 = u2 = 0.0  # latched fault: safe torque off
-            elif k == next_switch:
-                before = controller.torque
-                _, group = pending.pop()
-                for switch in group:
-                    controller.switch(switch.controller_type)
-                next_switch = pending[-1][0] if pending else samples
-                u1, u2 = compute(q1, q2, ref, dt)
-                for switch in group:
-                    switch_log.append({"requested_time": switch.time,
+            code = answer(k, q1, q2, plant.dq1, plant.dq2, ref, applied)
+            if code != ANSWERED:
+                if code == FAILED:
+                    raise rules.error
+                if code == SWITCHED:
+                    step1, step2 = rules.torque_step
+                    switch_log.extend({"requested_time": switch.time,
                                        "to": switch.controller_type, "accepted": True,
-                                       "time": t, "torque_step": {"hip": u1 - before[0],
-                                                                  "knee": u2 - before[1]}})
-            else:
-                u1, u2 = compute(q1, q2, ref, dt)
-            step(u1, u2)
-            applied1, applied2 = u1, u2
+                                       "time": k * dt, "torque_step": {"hip": step1,
+                                                                       "knee": step2}}
+                                      for switch in switching)
+            if command(k, rules.torque, 0.0) == HOLD:
+                _, switching = pending.pop(0)
+                for switch in switching:
+                    rules.switch_at_next_sample(switch.controller_type)
+                lockstep.hold_index = pending[0][0] if pending else -1
+                lockstep.resume(0.0)
             if progress is not None and k % report_every == 0:
-                progress(t, duration)
+                progress(k * dt, duration)
     wall = wallclock.perf_counter() - start
     fault = ({"time": safety.fault_time, "reason": safety.fault} if safety.fault else None)
     return RunResult(scenario.name, law, dt, samples, metrics.result(), wall,

@@ -11,3 +11,14 @@ def model(request):
 @pytest.fixture
 def textbook():
     return ExoskeletonModel(PlantParams(variant="textbook"))
+
+
+@pytest.fixture
+def graph():
+    """A private ROS 2 context on a leased domain (tests/rosutil.py); imported only here, so
+    tests that start no ROS node never load rclpy."""
+    from tests.rosutil import Graph
+
+    g = Graph()
+    yield g
+    g.close()

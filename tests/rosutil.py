@@ -4,11 +4,16 @@ from __future__ import annotations
 import time
 
 import rclpy
+from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
+from sensor_msgs.msg import JointState
+from std_srvs.srv import Trigger
 
 from exo_bringup.domain import lease_domain
 from exo_bringup.orchestrator import environment, ros_environment
+from exo_common.cdr import JointStateEncoder, decode_joint_state
+from exo_common.ros import REPORT_QOS
 
 
 class Graph:
@@ -56,3 +61,51 @@ class Graph:
         self.context.try_shutdown()
         self._environment.__exit__(None, None, None)
         self.lease.release()
+
+
+DT_NS = 1_000_000  # the default dt, 1 ms
+
+
+def state_message(index, q, effort=(0.0, 0.0)):
+    """A sensor_msgs/JointState for sample ``index`` (hip, knee), at rest."""
+    msg = JointState(name=["hip", "knee"], position=list(q), velocity=[0.0, 0.0],
+                     effort=list(effort))
+    msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(index * DT_NS, 1_000_000_000)
+    return msg
+
+
+def raw_state(index, names=("hip", "knee"), position=(0.5, -0.1), velocity=(0.0, 0.0),
+              effort=(0.0, 0.0)) -> bytes:
+    """The serialized JointState of sample ``index``; any names and sizes, to be refused."""
+    sec, nanosec = divmod(index * DT_NS, 1_000_000_000)
+    return JointStateEncoder(names).encode(sec, nanosec, position, velocity, effort)
+
+
+def stamp_ns(data: bytes) -> int:
+    sec, nanosec, *_ = decode_joint_state(data)
+    return sec * 1_000_000_000 + nanosec
+
+
+def call_trigger(graph, node, service):
+    """Call a std_srvs/Trigger service from ``node``; the reply."""
+    client = node.create_client(Trigger, service)
+    assert graph.spin_until(client.service_is_ready)
+    future = client.call_async(Trigger.Request())
+    assert graph.spin_until(future.done)
+    return future.result()
+
+
+def collect(node, msg_type, topic, qos, raw=False) -> list:
+    """The list every message ``node`` receives on ``topic`` is appended to."""
+    got = []
+    node.create_subscription(msg_type, topic, got.append, qos, raw=raw)
+    return got
+
+
+def diagnostics(node, name) -> list:
+    """The list every /diagnostics status called ``name`` is appended to."""
+    got = []
+    node.create_subscription(DiagnosticArray, "/diagnostics",
+                             lambda msg: got.extend(s for s in msg.status if s.name == name),
+                             REPORT_QOS)
+    return got

@@ -1,0 +1,192 @@
+"""The plant node in-process: lockstep and realtime runs, parameters, refused commands."""
+import contextlib
+import math
+import threading
+import time
+
+import pytest
+from rclpy.parameter import Parameter
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+from trajectory_msgs.msg import JointTrajectory
+
+from exo_common.cdr import decode_joint_state
+from exo_common.ros import CLOCK_QOS, COMMAND_QOS, REFERENCE_QOS, STATE_QOS, StartRefused, StopNode
+from exo_plant.node import PlantNode
+from exo_trajectory.messages import reference_message
+from exo_trajectory.profiles import CgaPaper
+from tests.rosutil import DT_NS, call_trigger, collect, raw_state, stamp_ns, state_message
+
+pytestmark = pytest.mark.ros
+
+PROFILE = CgaPaper()
+
+
+def _lockstep_plant(graph, **parameters):
+    """A lockstep plant started at rest at (0.3, -0.2), a tester, the raw /joint_states it
+    receives and its /joint_command publisher."""
+    overrides = {"initial_state": "explicit", "initial_position": [0.3, -0.2],
+                 "duration": 0.01, **parameters}
+    plant = graph.add(PlantNode(context=graph.context, parameter_overrides=[
+        Parameter(name, value=value) for name, value in overrides.items()]))
+    test = graph.node("tester")
+    states = collect(test, JointState, "/joint_states", STATE_QOS, raw=True)
+    commands = test.create_publisher(JointState, "/joint_command", COMMAND_QOS)
+    assert call_trigger(graph, test, "/exo_plant/start").success
+    assert graph.spin_until(lambda: len(states) == 1)
+    graph.spin_until(lambda: commands.get_subscription_count() > 0)
+    return plant, test, states, commands
+
+
+def test_the_plant_model_cannot_be_changed_while_it_runs(graph):
+    plant = graph.add(PlantNode(context=graph.context))
+    (result,) = plant.set_parameters([Parameter("model.m1", value=20.0)])
+    assert not result.successful
+    assert plant.get_parameter("model.m1").value == plant.sim.model.params.m1 == 8.0
+
+
+def test_descriptors_carry_the_range_and_an_open_bound_is_refused_with_a_reason(graph):
+    plant = graph.add(PlantNode(context=graph.context))
+    (bounds,) = plant.describe_parameter("command_timeout").floating_point_range
+    assert (bounds.from_value, bounds.to_value) == (0.0, 10.0)
+    (above, at_open_bound) = plant.set_parameters([Parameter("command_timeout", value=11.0),
+                                                   Parameter("command_timeout", value=0.0)])
+    assert not above.successful and not at_open_bound.successful
+    assert "command_timeout" in at_open_bound.reason and "> 0" in at_open_bound.reason
+    assert plant.watchdog.timeout == 0.02
+
+
+def test_a_new_command_timeout_reaches_the_watchdog(graph):
+    plant = graph.add(PlantNode(context=graph.context))
+    (result,) = plant.set_parameters([Parameter("command_timeout", value=0.005)])
+    assert result.successful and plant.watchdog.timeout == 0.005
+
+
+def test_a_wrongly_typed_override_refuses_the_start(graph):
+    with pytest.raises(StartRefused, match="dt"):
+        PlantNode(context=graph.context, parameter_overrides=[Parameter("dt", value=1)])
+
+
+def test_plant_lockstep_advances_one_sample_per_command(graph):
+    plant, test, states, commands = _lockstep_plant(graph)
+    sec, nanosec, names, position, velocity, effort = decode_joint_state(states[0])
+    assert (sec, nanosec, names, position, effort) == (0, 0, ["hip", "knee"], (0.3, -0.2),
+                                                       (0.0, 0.0))
+    commands.publish(state_message(5, (0.0, 0.0), (9.0, 9.0)))  # not the sample it waits for
+    # while waiting, the plant publishes sample 0 again every resend_period (0.2 s)
+    assert graph.spin_until(lambda: len(states) >= 3, timeout=1.0)
+    assert {stamp_ns(data) for data in states} == {0}
+    commands.publish(state_message(0, (0.0, 0.0), (3.0, -1.0)))
+    assert graph.spin_until(lambda: stamp_ns(states[-1]) == DT_NS)
+    _, _, _, _, _, effort = decode_joint_state(states[-1])
+    assert effort == (3.0, -1.0) and plant.sim.k == 1
+
+
+def test_a_lockstep_hold_stops_before_the_sample_until_resumed(graph):
+    plant, test, states, commands = _lockstep_plant(graph, **{"lockstep.hold_at": 0.002})
+    clocks = collect(test, Clock, "/clock", CLOCK_QOS)
+    for k in range(2):
+        commands.publish(state_message(k, (0.0, 0.0), (1.0, 1.0)))
+        assert graph.spin_until(lambda k=k: plant.sim.k == k + 1)
+    assert graph.spin_until(lambda: any(c.clock.nanosec == 2 * DT_NS for c in clocks))
+    assert not graph.spin_until(lambda: stamp_ns(states[-1]) == 2 * DT_NS, timeout=0.5)
+    assert call_trigger(graph, test, "/exo_plant/resume").success
+    assert graph.spin_until(lambda: stamp_ns(states[-1]) == 2 * DT_NS)
+    assert not call_trigger(graph, test, "/exo_plant/resume").success  # not holding now
+
+
+def test_plant_starts_on_the_first_reference_sample(graph):
+    plant = graph.add(PlantNode(context=graph.context))
+    test = graph.node("tester")
+    reference = test.create_publisher(JointTrajectory, "/exo/reference", REFERENCE_QOS)
+    reply = call_trigger(graph, test, "/exo_plant/start")
+    assert not reply.success and "reference" in reply.message
+    reference.publish(reference_message(PROFILE, 0, 5, 0.001, DT_NS))
+    assert graph.spin_until(lambda: plant.start_point is not None)
+    first = PROFILE.sample(0.0)
+    assert plant.start_point == ((first[0], first[3]), (0.0, 0.0))
+
+
+def test_the_plant_refuses_bad_commands_and_is_not_moved_by_them(graph):
+    plant, test, states, commands = _lockstep_plant(graph, initial_position=[0.0, 0.0])
+    for data in (raw_state(0, effort=(math.nan, 0.0)), raw_state(0, effort=(1.0, 2.0, 3.0)),
+                 raw_state(0, names=("a", "b")), raw_state(4, effort=(5.0, 5.0))):
+        commands.publish(data)
+    assert graph.spin_until(lambda: plant.guard.refused_total == 4)
+    assert plant.sim.k == 0 and plant.rules.applied == (0.0, 0.0)
+    assert plant.guard.refused["stamp_ahead"] == 1 and plant.guard.refused["non_finite"] == 1
+
+
+def test_lockstep_ends_with_a_clear_error_when_no_command_comes(graph):
+    graph.add(PlantNode(context=graph.context, parameter_overrides=[
+        Parameter("initial_state", value="explicit"),
+        Parameter("lockstep.command_timeout", value=0.3)]))
+    test = graph.node("tester")
+    assert call_trigger(graph, test, "/exo_plant/start").success
+    with pytest.raises(StopNode, match="no /joint_command for sample 0"):
+        graph.spin_until(lambda: False, timeout=3.0)
+
+
+@contextlib.contextmanager
+def _realtime_plant(graph):
+    """A realtime plant whose 1 kHz loop runs in a thread of its own, and a tester node;
+    the context is shut down (ending the loop) before anything is destroyed."""
+    plant = graph.add(PlantNode(context=graph.context, parameter_overrides=[
+        Parameter("mode", value="realtime"), Parameter("initial_state", value="explicit"),
+        Parameter("duration", value=5.0)]), serve_hot_path=False)
+    ticking = threading.Thread(target=plant.hot_path.spin, daemon=True)
+    ticking.start()
+    try:
+        yield plant, graph.node("tester")
+    finally:
+        graph.context.try_shutdown()
+        ticking.join(timeout=2.0)
+    assert not ticking.is_alive()
+
+
+def test_the_realtime_watchdog_cuts_the_torque_without_fresh_commands(graph):
+    with _realtime_plant(graph) as (plant, test):
+        commands = test.create_publisher(JointState, "/joint_command", COMMAND_QOS)
+        assert call_trigger(graph, test, "/exo_plant/start").success
+        graph.spin_until(lambda: commands.get_subscription_count() > 0)
+        # a command for the current sample, then silence
+        commands.publish(state_message(plant.sim.k, (0.0, 0.0), (7.0, -3.0)))
+        assert graph.spin_until(lambda: plant.rules.applied == (7.0, -3.0), timeout=2.0)
+        assert graph.spin_until(lambda: plant.timing.watchdog_ticks > 50, timeout=3.0)
+        assert plant.rules.applied == (0.0, 0.0)  # safe torque off
+        assert plant.sim.k > 70  # the plant kept its schedule
+
+
+def test_after_a_stall_the_realtime_plant_catches_up_with_wall_time(graph):
+    with _realtime_plant(graph) as (plant, test):
+        assert call_trigger(graph, test, "/exo_plant/start").success
+        assert graph.spin_until(lambda: plant.sim.k > 50, timeout=2.0)
+        with plant.lock:  # the plant's thread cannot tick for 200 ms
+            time.sleep(0.2)
+            stalled_at = plant.sim.k
+        assert graph.spin_until(lambda: plant.sim.k > stalled_at + 150, timeout=1.0)
+        with plant.lock:  # sample time is back with wall time
+            behind = plant.rules.schedule.due(time.perf_counter()) - plant.sim.k
+        assert behind <= 2
+    # the stalled samples were integrated late, not skipped (a timer that skips missed
+    # periods would leave sample time about 200 samples behind wall time for good)
+    assert plant.timing.summary("realtime", 0.001)["catch_up_ticks"] >= 150
+
+
+def test_the_watchdog_releases_on_a_fresh_command_and_catches_a_lagging_one(graph):
+    with _realtime_plant(graph) as (plant, test):
+        commands = test.create_publisher(JointState, "/joint_command", COMMAND_QOS)
+        assert call_trigger(graph, test, "/exo_plant/start").success
+        graph.spin_until(lambda: commands.get_subscription_count() > 0)
+        assert graph.spin_until(lambda: plant.timing.watchdog_ticks > 30, timeout=3.0)
+        fresh = plant.sim.k
+        commands.publish(state_message(fresh, (0.0, 0.0), (4.0, 1.0)))  # fresh: released
+        assert graph.spin_until(lambda: plant.rules.applied == (4.0, 1.0), timeout=2.0)
+        assert graph.spin_until(lambda: plant.sim.k > fresh + 60, timeout=2.0)
+        # a lagging controller: newer than the last command, but answering a sample >20 ms
+        # old
+        commands.publish(state_message(fresh + 1, (0.0, 0.0), (9.0, 9.0)))
+        assert graph.spin_until(lambda: plant.rules.latest_index == fresh + 1, timeout=2.0)
+        ticks = plant.timing.watchdog_ticks
+        assert graph.spin_until(lambda: plant.timing.watchdog_ticks > ticks + 10, timeout=2.0)
+        assert plant.rules.applied == (0.0, 0.0)  # never the 9 N m meant for a state long gone

@@ -1,0 +1,251 @@
+"""The plant's stepping rules, lockstep and realtime, one test per rule, without ROS.
+
+Times are made up and passed in: nothing here waits or reads a clock."""
+import pytest
+
+from exo_plant import stepping
+from exo_plant.model import ExoskeletonModel, PlantParams
+from exo_plant.simulator import PlantSimulator
+from exo_plant.stepping import LockstepRules, RealtimeRules
+from exo_plant.timing import TimingStats
+from exo_plant.watchdog import CommandWatchdog
+
+DT = 0.001
+START = ((0.3, -0.2), (0.0, 0.0))
+TORQUE = (3.0, -1.0)
+RESEND, TIMEOUT = 0.2, 10.0  # lockstep.resend_period, lockstep.command_timeout
+ORIGIN = 100.0  # the realtime timer's creation, s on the monotonic clock
+WATCHDOG_TIMEOUT = 0.0035  # s: a command counts for 3 periods and a half
+
+
+def _sim():
+    sim = PlantSimulator(ExoskeletonModel(PlantParams(variant="textbook")), DT)
+    sim.reset(*START)
+    return sim
+
+
+def _lockstep(samples=10, hold_index=-1):
+    rules = LockstepRules(_sim(), samples)
+    rules.hold_index = hold_index
+    rules.start(0.0)
+    return rules
+
+
+def _advanced(steps):
+    """(q, q') of a simulator of its own after ``steps`` periods with TORQUE held."""
+    sim = _sim()
+    for _ in range(steps):
+        sim.step(*TORQUE)
+    return sim.q1, sim.q2, sim.dq1, sim.dq2
+
+
+# -- lockstep --------------------------------------------------------------
+def test_the_command_for_the_waiting_sample_advances_and_publishes_the_next():
+    rules = _lockstep()
+    assert rules.command(0, TORQUE, 1.0) == stepping.PUBLISH
+    sim = rules.sim
+    assert sim.k == 1 and rules.awaiting == 1 and rules.applied is TORQUE
+    assert (sim.q1, sim.q2, sim.dq1, sim.dq2) == _advanced(1)
+
+
+def test_a_command_before_the_start_is_ignored():
+    rules = LockstepRules(_sim(), 10)
+    assert rules.command(0, TORQUE, 0.0) == stepping.IGNORED
+    assert rules.sim.k == 0
+
+
+def test_a_command_for_a_sample_not_published_yet_is_ahead():
+    rules = _lockstep()
+    assert rules.command(1, TORQUE, 0.0) == stepping.AHEAD
+    assert rules.sim.k == 0 and rules.applied == (0.0, 0.0)
+
+
+def test_an_answer_to_the_sample_before_is_ignored_and_an_older_one_refused():
+    rules = _lockstep()
+    for k in range(3):
+        rules.command(k, TORQUE, 0.0)
+    # the controller answering sample 2 again after a resend of it came too late to matter
+    assert rules.command(2, (9.0, 9.0), 0.0) == stepping.IGNORED
+    assert rules.command(1, (9.0, 9.0), 0.0) == stepping.BACKWARDS
+    assert rules.sim.k == 3 and rules.applied is TORQUE
+
+
+def test_the_last_sample_ends_the_run():
+    rules = _lockstep(samples=3)
+    assert [rules.command(k, TORQUE, 0.0) for k in range(3)] == [
+        stepping.PUBLISH, stepping.PUBLISH, stepping.FINISHED]
+    assert rules.finished and not rules.running and rules.sim.k == 3
+    assert rules.command(3, TORQUE, 0.0) == stepping.IGNORED
+    assert rules.watch(100.0, RESEND, TIMEOUT) == stepping.IGNORED
+
+
+def test_a_hold_stops_at_its_sample_until_resumed():
+    rules = _lockstep(hold_index=2)
+    assert rules.command(0, TORQUE, 0.0) == stepping.PUBLISH
+    assert rules.command(1, TORQUE, 0.0) == stepping.HOLD
+    assert rules.held and rules.sim.k == 2 and rules.hold_index == -1
+    assert rules.command(2, TORQUE, 0.0) == stepping.AHEAD  # sample 2 is not out yet
+    assert rules.watch(50.0, RESEND, TIMEOUT) == stepping.IGNORED  # holding is not waiting
+    assert rules.resume(60.0)
+    assert rules.watch(60.1, RESEND, TIMEOUT) == stepping.IGNORED  # waiting from the resume
+    assert rules.command(2, TORQUE, 60.2) == stepping.PUBLISH
+    assert (rules.sim.q1, rules.sim.q2, rules.sim.dq1, rules.sim.dq2) == _advanced(3)
+
+
+def test_resume_refuses_when_not_holding():
+    rules = _lockstep()
+    assert not rules.resume(1.0)
+    assert rules.awaiting == 0
+
+
+def test_the_waiting_sample_is_resent_every_resend_period():
+    rules = _lockstep()
+    verdicts = [rules.watch(now, RESEND, TIMEOUT) for now in (0.1, 0.25, 0.3, 0.44, 0.46)]
+    assert verdicts == [stepping.IGNORED, stepping.RESEND, stepping.IGNORED, stepping.IGNORED,
+                        stepping.RESEND]
+
+
+def test_an_advance_restarts_the_wait():
+    rules = _lockstep()
+    rules.command(0, TORQUE, 5.0)
+    assert rules.watch(5.1, RESEND, TIMEOUT) == stepping.IGNORED
+    assert rules.watch(5.21, RESEND, TIMEOUT) == stepping.RESEND
+    assert rules.watch(14.9, RESEND, TIMEOUT) == stepping.RESEND  # 10 s from 5.0, not from 0
+
+
+def test_after_command_timeout_without_an_advance_the_plant_gives_up():
+    rules = _lockstep()
+    for now in (0.3, 5.0, 9.9):  # resends do not restart the timeout
+        assert rules.watch(now, RESEND, TIMEOUT) == stepping.RESEND
+    assert rules.watch(10.01, RESEND, TIMEOUT) == stepping.GIVE_UP
+    assert rules.finished and rules.command(0, TORQUE, 10.02) == stepping.IGNORED
+
+
+# -- realtime ----------------------------------------------------------------
+# Every run below first wakes at ORIGIN + 1.2 dt: TickSchedule.for_timer then makes sample k
+# due at ORIGIN + k dt. A command counts for WATCHDOG_TIMEOUT = 3.5 periods.
+FIRST_TICK = ORIGIN + 0.0012
+
+
+def _realtime(samples=2000):
+    """A realtime run, started at ORIGIN, after its first wake-up (sample 1 integrated)."""
+    rules = RealtimeRules(_sim(), samples, CommandWatchdog(WATCHDOG_TIMEOUT, DT),
+                          TimingStats(samples))
+    rules.start(ORIGIN)
+    assert _wake(rules, FIRST_TICK) == [stepping.KEPT]
+    return rules
+
+
+def _wake(rules, now):
+    """One wake-up at ``now``, as the node makes it: every due sample stepped (to the end of
+    the run at most); the torque change of each, in order."""
+    changes = []
+    for _ in range(rules.due(now)):
+        changes.append(rules.step(now))
+        if rules.finished:
+            break
+    return changes
+
+
+def _state(sim):
+    return sim.q1, sim.q2, sim.dq1, sim.dq2
+
+
+def test_a_wake_up_integrates_the_sample_that_is_due():
+    rules = _realtime()
+    assert rules.sim.k == 1 and rules.schedule.deadline(1) == pytest.approx(ORIGIN + DT)
+    assert rules.due(ORIGIN + 0.0019) == 0  # sample 2 is not due yet
+    assert rules.due(ORIGIN + 0.0021) == 1
+
+
+def test_after_missed_periods_every_due_sample_is_integrated_with_the_newest_command():
+    rules = _realtime()
+    assert rules.command(1, TORQUE, ORIGIN + 0.0013) == stepping.ACCEPTED
+    assert _wake(rules, ORIGIN + 0.0042) == [stepping.KEPT] * 3  # samples 2, 3, 4 at once
+    assert rules.sim.k == 4 and rules.applied is TORQUE
+    alone = _sim()
+    alone.step(0.0, 0.0)  # sample 1 had no command yet
+    for _ in range(3):
+        alone.step(*TORQUE)
+    assert _state(rules.sim) == _state(alone)
+    summary = rules.timing.summary("realtime", DT)
+    assert summary["ticks"] == 4 and summary["catch_up_ticks"] == 2  # samples 2 and 3 late
+
+
+def test_the_watchdog_cuts_a_silent_controllers_torque_at_the_first_sample_due_too_late():
+    rules = _realtime()
+    rules.command(1, TORQUE, ORIGIN + 0.0013)
+    changes = [_wake(rules, ORIGIN + k * DT + 0.0002) for k in range(2, 6)]
+    # sample 5 is due at 0.005, 3.7 ms after the command: more than the timeout
+    assert changes == [[stepping.KEPT], [stepping.KEPT], [stepping.KEPT],
+                       [stepping.OFF_SILENT]]
+    assert rules.applied == (0.0, 0.0) and rules.timing.watchdog_ticks == 1
+    assert rules.describe(stepping.OFF_SILENT) == (
+        "safe torque off at sample 5 (t = 0.004 s): no /joint_command for 0.004 s; "
+        "command_timeout = 0.0035 s")
+
+
+def test_a_catch_up_gives_each_sample_the_torque_it_would_have_had_on_time():
+    on_time, late = _realtime(), _realtime()
+    for rules in (on_time, late):
+        rules.command(1, TORQUE, ORIGIN + 0.0013)
+    on_time_changes = [c for k in range(2, 10) for c in _wake(on_time, ORIGIN + k * DT + 2e-4)]
+    assert _wake(late, ORIGIN + 0.0092) == on_time_changes == (
+        [stepping.KEPT] * 3 + [stepping.OFF_SILENT] + [stepping.KEPT] * 4)
+    assert _state(late.sim) == _state(on_time.sim)
+    assert late.timing.watchdog_ticks == on_time.timing.watchdog_ticks == 5
+
+
+def test_the_watchdog_cuts_the_torque_of_a_command_for_a_sample_long_gone():
+    rules = _realtime()
+    rules.command(1, (1.0, 1.0), ORIGIN + 0.0013)
+    _wake(rules, ORIGIN + 0.0032)
+    rules.command(2, TORQUE, ORIGIN + 0.0066)  # fresh, but it answers sample 2
+    # samples 4..7: sample 7 is due 4 periods after sample 3, which sample 2's command was for
+    assert _wake(rules, ORIGIN + 0.0072) == [stepping.KEPT] * 3 + [stepping.OFF_LAGGING]
+    assert rules.applied == (0.0, 0.0)
+    assert rules.describe(stepping.OFF_LAGGING).endswith(
+        "the newest /joint_command answers sample 2; command_timeout = 0.0035 s")
+
+
+def test_a_fresh_command_releases_the_torque():
+    rules = _realtime()
+    rules.command(1, TORQUE, ORIGIN + 0.0013)
+    _wake(rules, ORIGIN + 0.0092)  # off since sample 5
+    assert rules.torque_off and rules.sim.k == 9
+    rules.command(9, (2.0, 2.0), ORIGIN + 0.0093)
+    assert _wake(rules, ORIGIN + 0.0102) == [stepping.RESTORED]
+    assert rules.applied == (2.0, 2.0) and not rules.torque_off
+    assert rules.describe(stepping.RESTORED) == \
+        "fresh /joint_command at t = 0.009 s: torque restored"
+
+
+def test_realtime_commands_ahead_or_older_than_the_newest_are_refused():
+    rules = _realtime()
+    _wake(rules, ORIGIN + 0.0032)
+    assert rules.command(4, TORQUE, ORIGIN + 0.0033) == stepping.AHEAD
+    assert rules.command(2, TORQUE, ORIGIN + 0.0033) == stepping.ACCEPTED
+    assert rules.command(1, (9.0, 9.0), ORIGIN + 0.0034) == stepping.BACKWARDS
+    assert rules.latest_index == 2 and rules.latest_torque is TORQUE
+    assert rules.timing.commands == 2  # the one ahead is not counted
+
+
+def test_a_realtime_command_before_the_start_is_ignored():
+    rules = RealtimeRules(_sim(), 10, CommandWatchdog(WATCHDOG_TIMEOUT, DT), TimingStats(10))
+    assert rules.command(0, TORQUE, ORIGIN) == stepping.IGNORED
+    assert rules.latest_index == -1
+
+
+def test_a_plant_more_than_max_lag_behind_its_schedule_ends_the_run():
+    rules = _realtime()
+    assert rules.due(FIRST_TICK + stepping.MAX_LAG_S) == 1000  # exactly 1 s behind: goes on
+    assert not rules.finished
+    assert rules.due(FIRST_TICK + stepping.MAX_LAG_S + DT) == stepping.FELL_BEHIND
+    assert rules.lag == pytest.approx(1.001) and rules.finished
+
+
+def test_the_last_realtime_sample_ends_the_run():
+    rules = _realtime(samples=3)
+    assert len(_wake(rules, ORIGIN + 0.0052)) == 2  # samples 2 and 3, not 4
+    assert rules.finished and rules.sim.k == 3
+    assert rules.command(3, TORQUE, ORIGIN + 0.0053) == stepping.IGNORED

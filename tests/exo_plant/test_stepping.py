@@ -226,8 +226,10 @@ def test_realtime_commands_ahead_or_older_than_the_newest_are_refused():
     assert rules.command(4, TORQUE, ORIGIN + 0.0033) == stepping.AHEAD
     assert rules.command(2, TORQUE, ORIGIN + 0.0033) == stepping.ACCEPTED
     assert rules.command(1, (9.0, 9.0), ORIGIN + 0.0034) == stepping.BACKWARDS
+    assert rules.command(2, (9.0, 9.0), ORIGIN + 0.0034) == stepping.BACKWARDS  # once only
     assert rules.latest_index == 2 and rules.latest_torque is TORQUE
-    assert rules.timing.commands == 2  # the one ahead is not counted
+    assert rules.latest_time == ORIGIN + 0.0033
+    assert rules.timing.commands == 3  # the one ahead is not counted
 
 
 def test_a_realtime_command_before_the_start_is_ignored():

@@ -4,7 +4,8 @@ Subscribes /joint_states and /exo/reference; for every new state sample k it
 publishes /joint_command (sensor_msgs/JointState, effort = torque [hip, knee])
 stamped with that sample's stamp, as soon as the reference for sample k is
 there. A repeated sample (the plant asking again in lockstep) is answered with
-the same command again.
+the same command again; these rules, the safety latch's and the switch's are
+exo_controller.answer's.
 
 ``controller_type`` (pd_adrc | sm_adrc) can be set at run time through the
 standard parameter services (``ros2 param set /exo_controller controller_type
@@ -30,20 +31,9 @@ from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory
 
+from exo_common import ros
 from exo_common.cdr import JointStateEncoder
 from exo_common.guard import MessageGuard
-from exo_common.ros import (
-    COMMAND_QOS,
-    REFERENCE_QOS,
-    REPORT_QOS,
-    STATE_QOS,
-    HotPath,
-    declare_from_specs,
-    hot_publisher,
-    input_status,
-    run_node,
-    set_stamp,
-)
 from exo_common.stamps import JOINTS, dt_to_ns
 from exo_trajectory.buffer import ReferenceBuffer
 from exo_trajectory.messages import ReferenceReader
@@ -59,7 +49,7 @@ from .safety import SafetyMonitor
 class ControllerNode(Node):
     def __init__(self, **kwargs):
         super().__init__("exo_controller", **kwargs)
-        values = declare_from_specs(self, CONTROLLER_NODE_PARAM_SPECS, self._on_parameter)
+        values = ros.declare_from_specs(self, CONTROLLER_NODE_PARAM_SPECS, self._on_parameter)
         core = {spec.name for spec in ControllerConfig.SPECS}
         self.config = ControllerConfig.from_params({k: v for k, v in values.items() if k in core})
         self.controller = AdrcController.from_config(self.config)
@@ -74,17 +64,17 @@ class ControllerNode(Node):
         self._waiting = None  # newest state sample whose reference has not arrived
         self._encoder = JointStateEncoder(JOINTS)
         self._command = b""
-        self.command_pub = hot_publisher(self, JointState, "/joint_command", COMMAND_QOS)
-        self.observer_pub = (hot_publisher(self, JointState, "/exo/eso", COMMAND_QOS)
+        self.command_pub = ros.hot_publisher(self, JointState, "/joint_command", ros.COMMAND_QOS)
+        self.observer_pub = (ros.hot_publisher(self, JointState, "/exo/eso", ros.COMMAND_QOS)
                              if values["publish_observer"] else None)
         self.diagnostics_pub = self.create_publisher(DiagnosticArray, "/diagnostics",
-                                                     REPORT_QOS)
+                                                     ros.REPORT_QOS)
         self.lock = threading.Lock()
         self.create_service(Trigger, "~/status", self._on_status)
-        self.hot_path = HotPath(self)
+        self.hot_path = ros.HotPath(self)
         self.hot_path.subscribe(JointTrajectory, "/exo/reference", self._on_reference,
-                                REFERENCE_QOS, raw=False)
-        self.hot_path.subscribe(JointState, "/joint_states", self._on_state, STATE_QOS)
+                                ros.REFERENCE_QOS, raw=False)
+        self.hot_path.subscribe(JointState, "/joint_states", self._on_state, ros.STATE_QOS)
         self.create_timer(1.0, self._on_diagnostics_timer,
                           clock=Clock(clock_type=ClockType.STEADY_TIME))
 
@@ -156,9 +146,9 @@ class ControllerNode(Node):
                      "limits enforced" if self.safety.enforce else "limits not enforced"),
             values=[KeyValue(key="fault", value=self.safety.fault or "")])
         report = DiagnosticArray(status=[
-            input_status("exo_controller", self.guard,
+            ros.input_status("exo_controller", self.guard,
                          {"refused_reference": self.references.refused}), safety])
-        set_stamp(report.header.stamp, max(self.rules.last_index, 0), self.dt_ns)
+        ros.set_stamp(report.header.stamp, max(self.rules.last_index, 0), self.dt_ns)
         self.diagnostics_pub.publish(report)
 
     def _on_diagnostics_timer(self) -> None:
@@ -191,12 +181,12 @@ class ControllerNode(Node):
                     KeyValue(key="torque_step_hip", value=repr(step[0])),
                     KeyValue(key="torque_step_knee", value=repr(step[1]))])
         report = DiagnosticArray(status=[status])
-        set_stamp(report.header.stamp, index, self.dt_ns)
+        ros.set_stamp(report.header.stamp, index, self.dt_ns)
         self.diagnostics_pub.publish(report)
 
 
 def main(args=None) -> int:
-    return run_node(ControllerNode, args)
+    return ros.run_node(ControllerNode, args)
 
 
 if __name__ == "__main__":

@@ -1,16 +1,15 @@
 """ROS 2 node ``exo_plant``: the simulated exoskeleton on /joint_states.
 
-Publishes ``/joint_states`` (names hip, knee; position, velocity, and effort = the torque
-applied up to that sample) stamped k dt, and ``/clock`` every ``clock_period``, at the last
-sample and at a hold. Subscribes ``/joint_command`` (effort = torque [hip, knee], stamped
-with the sample it answers). ``mode`` lockstep: the command for sample k integrates and
-publishes k+1 (resend, give-up and ``lockstep.hold_at`` as exo_plant.stepping says);
-realtime: a 1 kHz timer integrates every sample that is due with the latest command held,
-under the watchdog (``command_timeout``). Refused commands (exo_common.guard, or stamped
-out of turn) are counted, never applied, and reported on /diagnostics every second.
-Services (std_srvs/Trigger): ``~/start`` once the start point is known (``initial_state:
-reference``: the first sample of /exo/reference), ``~/resume`` from a hold, ``~/timing``
-(exo_plant.timing's figures, JSON).
+Publishes ``/joint_states`` (hip, knee: position, velocity, and effort = the torque applied
+up to that sample) stamped k dt, and ``/clock`` every ``clock_period``, at the last sample
+and at a hold; takes ``/joint_command`` (effort = torque, stamped with the sample it
+answers). ``mode`` lockstep (the command for sample k integrates and publishes k+1, with
+resends, a give-up and ``lockstep.hold_at``) or realtime (a 1 kHz timer integrates each
+due sample with the latest command, under the ``command_timeout`` watchdog): the rules are
+exo_plant.stepping's. Refused commands are counted, never applied, and reported on
+/diagnostics every second. Services (std_srvs/Trigger): ``~/start`` once the start point is
+known (``initial_state: reference``: the first sample of /exo/reference), ``~/resume`` from
+a hold, ``~/timing`` (exo_plant.timing's figures, JSON).
 
 Run: ``python -m exo_plant.node --ros-args --params-file config/exo_defaults.yaml``.
 """
@@ -29,28 +28,15 @@ from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory
 
+from exo_common import ros
 from exo_common.cdr import JointStateEncoder
 from exo_common.guard import MessageGuard
-from exo_common.ros import (
-    CLOCK_QOS,
-    COMMAND_QOS,
-    REFERENCE_QOS,
-    REPORT_QOS,
-    STATE_QOS,
-    HotPath,
-    StopNode,
-    declare_from_specs,
-    hot_publisher,
-    input_status,
-    run_node,
-    set_stamp,
-)
-from exo_common.stamps import dt_to_ns, first_sample_at
+from exo_common.stamps import dt_to_ns
 from exo_trajectory.messages import ReferenceReader
 
 from . import stepping
 from .params import PLANT_NODE_PARAM_SPECS
-from .simulator import JOINTS, PlantConfig, PlantSimulator, StateDivergedError
+from .simulator import JOINTS, PlantConfig, PlantSimulator, StateDivergedError, at_rest_on
 from .timing import TimingStats
 from .watchdog import CommandWatchdog
 
@@ -61,7 +47,7 @@ class PlantNode(Node):
     def __init__(self, **kwargs):
         super().__init__("exo_plant", **kwargs)
         self.lock = threading.Lock()
-        values = declare_from_specs(self, PLANT_NODE_PARAM_SPECS, self._on_parameter)
+        values = ros.declare_from_specs(self, PLANT_NODE_PARAM_SPECS, self._on_parameter)
         core = {spec.name for spec in PlantConfig.SPECS}
         self.config = PlantConfig.from_params({k: v for k, v in values.items() if k in core})
         self.mode, dt = values["mode"], self.config.dt
@@ -83,15 +69,16 @@ class PlantNode(Node):
             self.start_point = (self.config.initial_position, self.config.initial_velocity)
         else:
             self._reference_sub = self.create_subscription(
-                JointTrajectory, "/exo/reference", self._on_reference, REFERENCE_QOS)
-        self.state_pub = hot_publisher(self, JointState, "/joint_states", STATE_QOS)
-        self.clock_pub = self.create_publisher(Clock, "/clock", CLOCK_QOS)
-        self.hot_path = HotPath(self)
-        self.hot_path.subscribe(JointState, "/joint_command", self._on_command, COMMAND_QOS)
+                JointTrajectory, "/exo/reference", self._on_reference, ros.REFERENCE_QOS)
+        self.state_pub = ros.hot_publisher(self, JointState, "/joint_states", ros.STATE_QOS)
+        self.clock_pub = self.create_publisher(Clock, "/clock", ros.CLOCK_QOS)
+        self.hot_path = ros.HotPath(self)
+        self.hot_path.subscribe(JointState, "/joint_command", self._on_command, ros.COMMAND_QOS)
         for service, handler in (("~/start", self._on_start), ("~/resume", self._on_resume),
                                  ("~/timing", self._on_timing)):
             self.create_service(Trigger, service, handler)
-        self.diagnostics_pub = self.create_publisher(DiagnosticArray, "/diagnostics", REPORT_QOS)
+        self.diagnostics_pub = self.create_publisher(DiagnosticArray, "/diagnostics",
+                                                     ros.REPORT_QOS)
         self.create_timer(1.0, self._on_diagnostics_timer,
                           clock=RosClock(clock_type=ClockType.STEADY_TIME))
         self._encoder, self._clock_msg, self._timer = JointStateEncoder(JOINTS), Clock(), None
@@ -105,40 +92,38 @@ class PlantNode(Node):
             self.resend_period = value
         elif name == "lockstep.hold_at" and self.mode == "lockstep":
             with self.lock:
-                self.rules.hold_index = (-1 if value < 0.0
-                                         else first_sample_at(value, self.config.dt))
+                self.rules.hold_at(value)
 
     # -- start and end -------------------------------------------------------
     def _on_reference(self, msg: JointTrajectory) -> None:
         chunk = None if self.start_point is not None else self.references.read(msg)
         if chunk is not None and chunk[0] == 0 and chunk[1]:
-            first = chunk[1][0]
-            self.start_point = ((first[0], first[3]), (0.0, 0.0))
+            self.start_point = at_rest_on(chunk[1][0])
 
     def _on_start(self, _request, response):
         with self.lock:
-            response.success = not self.rules.finished and self.start_point is not None
-            if self.rules.running:  # a repeated request (the first reply was lost)
-                response.message = "already running"
-            elif self.rules.finished:
-                response.message = "the run has ended"
-            elif self.start_point is None:
-                response.message = ("waiting for the first /exo/reference sample "
-                                    "(initial_state: reference)")
+            if self.rules.running:  # a repeated request (the first reply was lost): no error
+                response.success, response.message = True, "already running"
+            elif self.rules.finished or self.start_point is None:
+                response.success, response.message = False, (
+                    "the run has ended" if self.rules.finished else
+                    "waiting for the first /exo/reference sample (initial_state: reference)")
             else:
-                self.sim.reset(*self.start_point)
-                if self._reference_sub is not None:
-                    self.destroy_subscription(self._reference_sub)
-                    self._reference_sub = None
-                self._publish_state()
-                # realtime: rcl's timer fires at multiples of dt after its creation, now; the
-                # schedule takes that phase, so a wake-up never comes before its sample
-                self.rules.start(time.perf_counter())
-                self._timer = (self.hot_path.timer(self.config.dt, self._tick)
-                               if self.mode == "realtime" else
-                               self.create_timer(min(self.resend_period, 0.05), self._watch))
-                response.message = f"{self.mode} run of {self.rules.samples} samples"
+                response.success, response.message = True, self._start()
         return response
+
+    def _start(self) -> str:
+        self.sim.reset(*self.start_point)
+        if self._reference_sub is not None:
+            self.destroy_subscription(self._reference_sub)
+            self._reference_sub = None
+        self._publish_state()
+        # realtime: rcl's timer fires at multiples of dt after its creation, now; the
+        # schedule takes that phase, so a wake-up never comes before its sample
+        self.rules.start(time.perf_counter())
+        self._timer = (self.hot_path.timer(self.config.dt, self._tick) if self.mode == "realtime"
+                       else self.create_timer(min(self.resend_period, 0.05), self._watch))
+        return f"{self.mode} run of {self.rules.samples} samples"
 
     def _on_resume(self, _request, response):
         with self.lock:
@@ -159,9 +144,9 @@ class PlantNode(Node):
                 self.hot_path.cancel_timer(self._timer)
             self._timer = None
 
-    def _stop(self, reason: str) -> StopNode:
+    def _stop(self, reason: str) -> ros.StopNode:
         self._finish()
-        return StopNode(1, f"{reason}; ending the run")
+        return ros.StopNode(1, f"{reason}; ending the run")
 
     # -- the run -------------------------------------------------------------
     def _publish_state(self) -> None:
@@ -204,9 +189,7 @@ class PlantNode(Node):
             if verdict == stepping.RESEND:
                 self._publish_state()
             elif verdict == stepping.GIVE_UP:
-                raise self._stop(f"no /joint_command for sample {self.sim.k} (t = "
-                                 f"{self.sim.time:.3f} s) within lockstep.command_timeout = "
-                                 f"{self.command_timeout:g} s")
+                raise self._stop(self.rules.reason)
 
     def _tick(self) -> None:
         """Realtime: integrate and publish every sample that is due."""
@@ -214,9 +197,7 @@ class PlantNode(Node):
             rules, now = self.rules, time.perf_counter()
             due = rules.due(now)
             if due == stepping.FELL_BEHIND:
-                raise self._stop(f"the plant fell {rules.lag:.3f} s behind its realtime "
-                                 f"schedule at t = {self.sim.time:.3f} s (more than "
-                                 f"{stepping.MAX_LAG_S:g} s: was the process stopped?)")
+                raise self._stop(rules.reason)
             for _ in range(due):
                 try:
                     change = rules.step(now)
@@ -233,11 +214,11 @@ class PlantNode(Node):
 
     def _on_diagnostics_timer(self) -> None:
         with self.lock:
-            report = DiagnosticArray(status=[input_status(
+            report = DiagnosticArray(status=[ros.input_status(
                 "exo_plant", self.guard, {"watchdog_ticks": self.timing.watchdog_ticks,
                                           "sample": self.sim.k,
                                           "refused_reference": self.references.refused})])
-            set_stamp(report.header.stamp, self.sim.k, self.dt_ns)
+            ros.set_stamp(report.header.stamp, self.sim.k, self.dt_ns)
         self.diagnostics_pub.publish(report)
 
     def _on_timing(self, _request, response):
@@ -249,7 +230,7 @@ class PlantNode(Node):
 
 
 def main(args=None) -> int:
-    return run_node(PlantNode, args)
+    return ros.run_node(PlantNode, args)
 
 
 if __name__ == "__main__":

@@ -124,6 +124,12 @@ class PlantConfig:
                                     r["disturbance.magnitude"]))
 
 
+def at_rest_on(reference_sample) -> tuple[tuple[float, float], tuple[float, float]]:
+    """(position, velocity) a plant with ``initial_state: reference`` starts from: on the
+    reference sample (hip, hip', hip'', knee, knee', knee''), at rest."""
+    return (reference_sample[0], reference_sample[3]), (0.0, 0.0)
+
+
 class PlantSimulator:
     """State (q, q') of the leg advanced one sample at a time.
 

@@ -11,8 +11,8 @@ sample held at (not published yet), is ``AHEAD``; one older than the sample befo
 ``BACKWARDS`` (an answer to the sample before is the controller answering a resent sample
 again: ``IGNORED``). While it waits, ``watch(now)`` says ``RESEND`` after
 ``resend_period`` without publishing, and ``GIVE_UP`` after ``command_timeout`` without an
-advance. ``hold_index`` = H holds the run when sample H is reached, before it is published,
-until :meth:`LockstepRules.resume`.
+advance. ``hold_index`` = H (set by ``hold_at(T)``: the first sample at or after T) holds
+the run when sample H is reached, before it is published, until :meth:`LockstepRules.resume`.
 
 Realtime (:class:`RealtimeRules`): sample k is due at its schedule's ``deadline(k)``; a
 wake-up at ``now`` integrates every due sample (``due(now)`` of them, a catch-up after a
@@ -25,6 +25,8 @@ Times are seconds on one monotonic clock, passed in: nothing here reads a clock 
 Codes are small ints; torques are (hip, knee) tuples, kept as given (no copy).
 """
 from __future__ import annotations
+
+from exo_common.stamps import first_sample_at
 
 from .simulator import PlantSimulator
 from .timing import TickSchedule, TimingStats
@@ -68,7 +70,12 @@ class LockstepRules:
         self.awaiting: int | None = None  # the sample whose command advances the plant
         self.waiting_since = 0.0  # when the awaited sample went out first
         self.resent_at = 0.0  # when a sample went out again last
+        self.reason = ""  # why the run ended, after GIVE_UP
         self._step = sim.step
+
+    def hold_at(self, time_s: float) -> None:
+        """Hold at the first sample at or after ``time_s`` (negative: never)."""
+        self.hold_index = -1 if time_s < 0.0 else first_sample_at(time_s, self.sim.dt)
 
     def start(self, now: float) -> None:
         """Sample 0 (the simulator's reset state) is published at ``now``."""
@@ -103,11 +110,15 @@ class LockstepRules:
         return IGNORED
 
     def watch(self, now: float, resend_period: float, command_timeout: float) -> int:
-        """A wake-up at ``now`` while the awaited command may be missing."""
+        """A wake-up at ``now`` while the awaited command may be missing: RESEND, GIVE_UP
+        (the run ends; ``reason`` says why) or IGNORED."""
         if self.awaiting is None:
             return IGNORED
         if now - self.waiting_since > command_timeout:
             self.stop()
+            self.reason = (f"no /joint_command for sample {self.sim.k} (t = "
+                           f"{self.sim.time:.3f} s) within lockstep.command_timeout = "
+                           f"{command_timeout:g} s")
             return GIVE_UP
         if now - max(self.waiting_since, self.resent_at) > resend_period:
             self.resent_at = now
@@ -150,7 +161,7 @@ class RealtimeRules:
         self.latest_torque = ZERO_TORQUE
         self.latest_time = 0.0  # when it arrived
         self.torque_off = False
-        self.lag = 0.0  # s behind the schedule, when FELL_BEHIND
+        self.reason = ""  # why the run ended, after FELL_BEHIND
 
     def start(self, now: float) -> None:
         """Sample 0 is published and the timer created at ``now`` (it fires at now + j dt)."""
@@ -175,7 +186,9 @@ class RealtimeRules:
 
     def due(self, now: float) -> int:
         """How many samples are due at a wake-up at ``now`` (step each of them), or
-        FELL_BEHIND (the run ends; ``lag`` says by how much)."""
+        FELL_BEHIND (the run ends; ``reason`` says by how much)."""
+        if not self.running:
+            return 0
         schedule = self.schedule
         if schedule is None:
             # the wait loop may take up a new timer several periods after it was created
@@ -184,8 +197,10 @@ class RealtimeRules:
             self.latest_time = now
         count = schedule.due(now) - self.sim.k
         if count * self.sim.dt > MAX_LAG_S:
-            self.lag = count * self.sim.dt
             self.stop()
+            self.reason = (f"the plant fell {count * self.sim.dt:.3f} s behind its realtime "
+                           f"schedule at t = {self.sim.time:.3f} s (more than {MAX_LAG_S:g} s: "
+                           "was the process stopped?)")
             return FELL_BEHIND
         return count
 

@@ -28,7 +28,7 @@ from exo_controller.adrc import CONTROLLER_TYPES, AdrcController
 from exo_controller.answer import ANSWERED, FAILED, SWITCHED, AnswerRules
 from exo_controller.safety import SafetyMonitor
 from exo_metrics.accumulator import MetricsAccumulator
-from exo_plant.simulator import PlantSimulator
+from exo_plant.simulator import PlantSimulator, at_rest_on
 from exo_plant.stepping import HOLD, LockstepRules
 from exo_trajectory.limits import Violation, sampled_limit_violations
 from exo_trajectory.params import limits_from_params
@@ -125,8 +125,7 @@ def initial_state(scenario: Scenario, profile) -> tuple[tuple, tuple]:
     """(position, velocity) the plant starts from (SPEC: on the reference, at rest)."""
     plant = scenario.plant
     if plant.initial_state == "reference":
-        ref = profile.sample(0.0)
-        return (ref[0], ref[3]), (0.0, 0.0)
+        return at_rest_on(profile.sample(0.0))
     return plant.initial_position, plant.initial_velocity
 
 

@@ -118,6 +118,8 @@ def test_after_command_timeout_without_an_advance_the_plant_gives_up():
     for now in (0.3, 5.0, 9.9):  # resends do not restart the timeout
         assert rules.watch(now, RESEND, TIMEOUT) == stepping.RESEND
     assert rules.watch(10.01, RESEND, TIMEOUT) == stepping.GIVE_UP
+    assert rules.reason == ("no /joint_command for sample 0 (t = 0.000 s) within "
+                            "lockstep.command_timeout = 10 s")
     assert rules.finished and rules.command(0, TORQUE, 10.02) == stepping.IGNORED
 
 
@@ -243,7 +245,7 @@ def test_a_plant_more_than_max_lag_behind_its_schedule_ends_the_run():
     assert rules.due(FIRST_TICK + stepping.MAX_LAG_S) == 1000  # exactly 1 s behind: goes on
     assert not rules.finished
     assert rules.due(FIRST_TICK + stepping.MAX_LAG_S + DT) == stepping.FELL_BEHIND
-    assert rules.lag == pytest.approx(1.001) and rules.finished
+    assert rules.finished and rules.reason.startswith("the plant fell 1.001 s behind")
 
 
 def test_the_last_realtime_sample_ends_the_run():
@@ -251,3 +253,4 @@ def test_the_last_realtime_sample_ends_the_run():
     assert len(_wake(rules, ORIGIN + 0.0052)) == 2  # samples 2 and 3, not 4
     assert rules.finished and rules.sim.k == 3
     assert rules.command(3, TORQUE, ORIGIN + 0.0053) == stepping.IGNORED
+    assert rules.due(ORIGIN + 0.0062) == 0  # a wake-up after the end steps nothing

@@ -54,16 +54,12 @@ class RunSeries:
 
     def plant(self) -> PlantConfig:
         """The plant's configuration in this run (from the recorded parameters)."""
-        plant_core = {s.name for s in PlantConfig.SPECS}
-        return PlantConfig.from_params({k: v for k, v in self.parameters["exo_plant"].items()
-                                        if k in plant_core})
+        return PlantConfig.from_node_parameters(self.parameters["exo_plant"])
 
     def true_lumped_disturbance(self) -> np.ndarray:
         """(N, 2) f_i = q''_i - v_i with the plant's model (see module docstring)."""
         plant = self.plant()
-        controller_core = {s.name for s in ControllerConfig.SPECS}
-        controller = ControllerConfig.from_params(
-            {k: v for k, v in self.parameters["exo_controller"].items() if k in controller_core})
+        controller = ControllerConfig.from_node_parameters(self.parameters["exo_controller"])
         model, disturbance = plant.model, plant.disturbance
         start = disturbance.acts_from(self.dt)
         core = AdrcController.from_config(controller)  # its v = b0 u or M_hat^-1 u

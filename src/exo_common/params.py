@@ -129,6 +129,14 @@ def period_spec(description: str) -> ParamSpec:
     return ParamSpec("dt", "double", 0.001, description, low=1e-5, high=0.1, read_only=True)
 
 
+def default_of(specs: tuple[ParamSpec, ...], name: str) -> object:
+    """The schema's default of parameter ``name``: what a keyword default in code must use."""
+    for spec in specs:
+        if spec.name == name:
+            return spec.default
+    raise KeyError(name)
+
+
 def resolve(specs: tuple[ParamSpec, ...], values: dict[str, object],
             strict: bool = False) -> dict[str, object]:
     """Validate ``values`` against ``specs`` and fill in defaults.
@@ -146,3 +154,28 @@ def resolve(specs: tuple[ParamSpec, ...], values: dict[str, object],
         raw = values.get(spec.name, spec.default)
         resolved[spec.name] = spec.validate(raw, strict and spec.name in values)
     return resolved
+
+
+class ParamsConfig:
+    """Base of a core's configuration, built from its parameter schema ``SPECS``.
+
+    Subclasses set ``SPECS`` and build themselves from resolved values in
+    :meth:`from_resolved`; the schema's checks and defaults apply to every way in."""
+
+    SPECS: tuple[ParamSpec, ...] = ()
+
+    @classmethod
+    def from_params(cls, values: dict[str, object]):
+        """From parameter values: validated, defaults filled in, unknown names refused."""
+        return cls.from_resolved(resolve(cls.SPECS, values))
+
+    @classmethod
+    def from_node_parameters(cls, values: dict[str, object]):
+        """From a node's resolved parameters, which hold names of the node's own beside the
+        core's (the core would refuse them as unknown)."""
+        names = {spec.name for spec in cls.SPECS}
+        return cls.from_params({k: v for k, v in values.items() if k in names})
+
+    @classmethod
+    def from_resolved(cls, resolved: dict[str, object]):
+        raise NotImplementedError(f"{cls.__name__} builds itself from resolved parameters")

@@ -340,6 +340,16 @@ def run_node(make_node, args=None) -> int:
     return 0
 
 
+def diagnostics_publisher(node, report):
+    """The /diagnostics publisher of ``node``, and a timer calling ``report()`` every second
+    on the steady clock (sim time may stop, the reports must not)."""
+    from diagnostic_msgs.msg import DiagnosticArray
+    from rclpy.clock import Clock, ClockType
+
+    node.create_timer(1.0, report, clock=Clock(clock_type=ClockType.STEADY_TIME))
+    return node.create_publisher(DiagnosticArray, "/diagnostics", REPORT_QOS)
+
+
 def input_status(node_name: str, guard, extra: dict | None = None):
     """A DiagnosticStatus of a node's refused input (WARN once anything was refused)."""
     from diagnostic_msgs.msg import DiagnosticStatus, KeyValue

@@ -32,7 +32,14 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, fields, replace
 
-from exo_common.params import ParameterError, ParamSpec, period_spec, resolve
+from exo_common.params import (
+    ParameterError,
+    ParamsConfig,
+    ParamSpec,
+    default_of,
+    period_spec,
+    resolve,
+)
 from exo_plant.model import MODEL_PARAM_SPECS, ExoskeletonModel, PlantParams
 
 from .errors import DivergenceError, NonFiniteInputError, TimeWentBackwardsError
@@ -131,7 +138,10 @@ class AdrcGains:
 
 
 @dataclass(frozen=True)
-class ControllerConfig:
+class ControllerConfig(ParamsConfig):
+    """The controller's resolved parameters: the law at start, its period, the gains and
+    the nominal model it decouples with (``b0_mode: inertia``)."""
+
     controller_type: str
     dt: float
     gains: AdrcGains
@@ -140,8 +150,7 @@ class ControllerConfig:
     SPECS = CONTROLLER_PARAM_SPECS
 
     @classmethod
-    def from_params(cls, values: dict) -> "ControllerConfig":
-        r = resolve(CONTROLLER_PARAM_SPECS, values)
+    def from_resolved(cls, r: dict) -> "ControllerConfig":
         gains = AdrcGains.from_resolved(r)
         check_observer_stability(gains, r["dt"])
         nominal = PlantParams(**{s.name.removeprefix("nominal_model."): r[s.name]
@@ -164,7 +173,8 @@ def check_observer_stability(gains: AdrcGains, dt: float) -> None:
 class AdrcController:
     """Two-joint ADRC with a switchable law (see module docstring)."""
 
-    def __init__(self, gains: AdrcGains, controller_type: str = "pd_adrc",
+    def __init__(self, gains: AdrcGains,
+                 controller_type: str = default_of(CONTROLLER_PARAM_SPECS, "controller_type"),
                  nominal_model: PlantParams | None = None, dt: float | None = None):
         """dt, when given, is the period the gains must stay stable at (retune checks it)."""
         self.gains = gains.validate()

@@ -40,7 +40,7 @@ DISCRETIZATIONS = ("zoh", "euler")
 class DiscreteESO:
     """One joint's third-order linear ESO (see module docstring)."""
 
-    def __init__(self, bandwidth: float, discretization: str = "zoh"):
+    def __init__(self, bandwidth: float, discretization: str):
         if discretization not in DISCRETIZATIONS:
             raise ValueError("eso.discretization: expected one of "
                              f"{', '.join(DISCRETIZATIONS)}, got {discretization!r}")

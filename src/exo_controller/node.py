@@ -25,7 +25,6 @@ import json
 import threading
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
@@ -50,8 +49,7 @@ class ControllerNode(Node):
     def __init__(self, **kwargs):
         super().__init__("exo_controller", **kwargs)
         values = ros.declare_from_specs(self, CONTROLLER_NODE_PARAM_SPECS, self._on_parameter)
-        core = {spec.name for spec in ControllerConfig.SPECS}
-        self.config = ControllerConfig.from_params({k: v for k, v in values.items() if k in core})
+        self.config = ControllerConfig.from_node_parameters(values)
         self.controller = AdrcController.from_config(self.config)
         self.dt = self.config.dt
         self.dt_ns = dt_to_ns(self.dt)
@@ -67,16 +65,13 @@ class ControllerNode(Node):
         self.command_pub = ros.hot_publisher(self, JointState, "/joint_command", ros.COMMAND_QOS)
         self.observer_pub = (ros.hot_publisher(self, JointState, "/exo/eso", ros.COMMAND_QOS)
                              if values["publish_observer"] else None)
-        self.diagnostics_pub = self.create_publisher(DiagnosticArray, "/diagnostics",
-                                                     ros.REPORT_QOS)
+        self.diagnostics_pub = ros.diagnostics_publisher(self, self._on_diagnostics_timer)
         self.lock = threading.Lock()
         self.create_service(Trigger, "~/status", self._on_status)
         self.hot_path = ros.HotPath(self)
         self.hot_path.subscribe(JointTrajectory, "/exo/reference", self._on_reference,
                                 ros.REFERENCE_QOS, raw=False)
         self.hot_path.subscribe(JointState, "/joint_states", self._on_state, ros.STATE_QOS)
-        self.create_timer(1.0, self._on_diagnostics_timer,
-                          clock=Clock(clock_type=ClockType.STEADY_TIME))
 
     # -- parameters ----------------------------------------------------------
     def _on_parameter(self, name: str, value) -> None:

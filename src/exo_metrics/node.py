@@ -15,23 +15,13 @@ import json
 import threading
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory
 
+from exo_common import ros
 from exo_common.guard import MessageGuard
-from exo_common.ros import (
-    REFERENCE_QOS,
-    REPORT_QOS,
-    STATE_QOS,
-    HotPath,
-    declare_from_specs,
-    input_status,
-    run_node,
-    set_stamp,
-)
 from exo_common.stamps import dt_to_ns
 from exo_trajectory.messages import ReferenceReader
 
@@ -43,23 +33,21 @@ from .stream import MetricsStream, take_state_message
 class MetricsNode(Node):
     def __init__(self, **kwargs):
         super().__init__("exo_metrics", **kwargs)
-        values = declare_from_specs(self, METRICS_PARAM_SPECS, self._on_parameter)
+        values = ros.declare_from_specs(self, METRICS_PARAM_SPECS, self._on_parameter)
         self.dt = values["dt"]
         self.dt_ns = dt_to_ns(self.dt)
         self.publish_every = max(1, int(round(values["publish_period"] / self.dt)))
         self.stream = MetricsStream(self.dt, self._on_sample)
         self.guard = MessageGuard(self.dt_ns, need_position=True, need_effort=True)
         self.references = ReferenceReader(self.dt_ns, self.get_logger())
-        self.metrics_pub = self.create_publisher(DiagnosticArray, "/exo/metrics", REPORT_QOS)
+        self.metrics_pub = self.create_publisher(DiagnosticArray, "/exo/metrics", ros.REPORT_QOS)
         self.lock = threading.Lock()
-        self.hot_path = HotPath(self, poll_period=0.01)  # off the critical path: batch
+        self.hot_path = ros.HotPath(self, poll_period=0.01)  # off the critical path: batch
         self.hot_path.subscribe(JointTrajectory, "/exo/reference", self._on_reference,
-                                REFERENCE_QOS, raw=False)
-        self.hot_path.subscribe(JointState, "/joint_states", self._on_state, STATE_QOS)
+                                ros.REFERENCE_QOS, raw=False)
+        self.hot_path.subscribe(JointState, "/joint_states", self._on_state, ros.STATE_QOS)
         self.create_service(Trigger, "~/indices", self._on_indices)
-        self.diagnostics_pub = self.create_publisher(DiagnosticArray, "/diagnostics", REPORT_QOS)
-        self.create_timer(1.0, self._on_diagnostics_timer,
-                          clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self.diagnostics_pub = ros.diagnostics_publisher(self, self._on_diagnostics_timer)
 
     def _on_parameter(self, name: str, value) -> None:
         if name == "publish_period":
@@ -78,11 +66,11 @@ class MetricsNode(Node):
     def _on_diagnostics_timer(self) -> None:
         with self.lock:
             stream = self.stream
-            report = DiagnosticArray(status=[input_status(
+            report = DiagnosticArray(status=[ros.input_status(
                 "exo_metrics", self.guard,
                 {"samples": stream.accumulator.samples, "lost_samples": stream.lost_samples,
                  "refused_reference": self.references.refused})])
-            set_stamp(report.header.stamp, max(stream.last_sample, 0), self.dt_ns)
+            ros.set_stamp(report.header.stamp, max(stream.last_sample, 0), self.dt_ns)
         self.diagnostics_pub.publish(report)
 
     def _on_sample(self, index: int) -> None:
@@ -91,7 +79,7 @@ class MetricsNode(Node):
         accumulator = self.stream.accumulator
         result = accumulator.result()
         report = DiagnosticArray()
-        set_stamp(report.header.stamp, index, self.dt_ns)
+        ros.set_stamp(report.header.stamp, index, self.dt_ns)
         report.status = [
             DiagnosticStatus(level=DiagnosticStatus.OK, name=f"exo_metrics: {joint}",
                              hardware_id="exo_metrics", message=f"{accumulator.samples} samples",
@@ -109,7 +97,7 @@ class MetricsNode(Node):
 
 
 def main(args=None) -> int:
-    return run_node(MetricsNode, args)
+    return ros.run_node(MetricsNode, args)
 
 
 if __name__ == "__main__":

@@ -20,8 +20,6 @@ import threading
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray
-from rclpy.clock import Clock as RosClock
-from rclpy.clock import ClockType
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
@@ -48,8 +46,7 @@ class PlantNode(Node):
         super().__init__("exo_plant", **kwargs)
         self.lock = threading.Lock()
         values = ros.declare_from_specs(self, PLANT_NODE_PARAM_SPECS, self._on_parameter)
-        core = {spec.name for spec in PlantConfig.SPECS}
-        self.config = PlantConfig.from_params({k: v for k, v in values.items() if k in core})
+        self.config = PlantConfig.from_node_parameters(values)
         self.mode, dt = values["mode"], self.config.dt
         self.dt_ns = dt_to_ns(dt)
         self.clock_every = max(1, int(round(values["clock_period"] / dt)))
@@ -77,10 +74,7 @@ class PlantNode(Node):
         for service, handler in (("~/start", self._on_start), ("~/resume", self._on_resume),
                                  ("~/timing", self._on_timing)):
             self.create_service(Trigger, service, handler)
-        self.diagnostics_pub = self.create_publisher(DiagnosticArray, "/diagnostics",
-                                                     ros.REPORT_QOS)
-        self.create_timer(1.0, self._on_diagnostics_timer,
-                          clock=RosClock(clock_type=ClockType.STEADY_TIME))
+        self.diagnostics_pub = ros.diagnostics_publisher(self, self._on_diagnostics_timer)
         self._encoder, self._clock_msg, self._timer = JointStateEncoder(JOINTS), Clock(), None
 
     def _on_parameter(self, name: str, value) -> None:

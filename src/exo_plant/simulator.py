@@ -12,7 +12,13 @@ import math
 from dataclasses import dataclass
 
 from exo_common.errors import Diverged
-from exo_common.params import ParameterError, ParamSpec, period_spec, resolve
+from exo_common.params import (
+    ParameterError,
+    ParamsConfig,
+    ParamSpec,
+    default_of,
+    period_spec,
+)
 from exo_common.stamps import JOINTS
 
 from .model import MODEL_PARAM_SPECS, ExoskeletonModel, params_from_resolved
@@ -104,7 +110,7 @@ PLANT_PARAM_SPECS = MODEL_PARAM_SPECS + (
 
 
 @dataclass(frozen=True)
-class PlantConfig:
+class PlantConfig(ParamsConfig):
     """Everything the plant needs, validated."""
 
     model: ExoskeletonModel
@@ -118,8 +124,7 @@ class PlantConfig:
     SPECS = PLANT_PARAM_SPECS
 
     @classmethod
-    def from_params(cls, values: dict) -> "PlantConfig":
-        r = resolve(PLANT_PARAM_SPECS, values)
+    def from_resolved(cls, r: dict) -> "PlantConfig":
         return cls(
             model=ExoskeletonModel(params_from_resolved(r)),
             dt=r["dt"], substeps=r["substeps"], initial_state=r["initial_state"],
@@ -143,7 +148,8 @@ class PlantSimulator:
     and advances the sample counter; time is ``k * dt`` so that it never drifts.
     """
 
-    def __init__(self, model: ExoskeletonModel, dt: float, substeps: int = 1,
+    def __init__(self, model: ExoskeletonModel, dt: float,
+                 substeps: int = default_of(PLANT_PARAM_SPECS, "substeps"),
                  disturbance: Disturbance | None = None):
         if not (dt > 0.0 and math.isfinite(dt)):
             raise ParameterError("dt", f"expected a number > 0, got {dt!r}")

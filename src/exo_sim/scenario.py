@@ -222,9 +222,7 @@ def load_scenario(name: str, overrides: dict[str, dict[str, object]] | None = No
     for node, factory in (("exo_plant", PlantConfig), ("exo_trajectory", TrajectoryConfig),
                           ("exo_controller", ControllerConfig)):
         try:
-            core = {spec.name for spec in factory.SPECS}
-            configs[node] = factory.from_params(
-                {k: v for k, v in resolved[node].items() if k in core})
+            configs[node] = factory.from_node_parameters(resolved[node])
             if node == "exo_controller":  # its safety monitor's limits
                 limits_from_params(resolved[node])
         except ParameterError as err:

@@ -17,13 +17,7 @@ from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from trajectory_msgs.msg import JointTrajectory
 
-from exo_common.ros import (
-    PACING_QOS,
-    REFERENCE_QOS,
-    StartRefused,
-    declare_from_specs,
-    run_node,
-)
+from exo_common import ros
 from exo_common.stamps import dt_to_ns
 
 from .limits import check_limits
@@ -34,10 +28,8 @@ from .params import TRAJECTORY_NODE_PARAM_SPECS, TrajectoryConfig
 class TrajectoryNode(Node):
     def __init__(self, **kwargs):
         super().__init__("exo_trajectory", **kwargs)
-        values = declare_from_specs(self, TRAJECTORY_NODE_PARAM_SPECS)
-        core = {spec.name for spec in TrajectoryConfig.SPECS}
-        self.config = TrajectoryConfig.from_params(
-            {k: v for k, v in values.items() if k in core})
+        values = ros.declare_from_specs(self, TRAJECTORY_NODE_PARAM_SPECS)
+        self.config = TrajectoryConfig.from_node_parameters(values)
         self.dt = values["dt"]
         self.dt_ns = dt_to_ns(self.dt)
         self.samples = int(round(self.config.duration / self.dt))
@@ -48,15 +40,15 @@ class TrajectoryNode(Node):
         violations = check_limits(self.profile, self.config.limits, self.config.duration,
                                   self.dt)
         if violations and self.config.enforce_limits:
-            raise StartRefused(f"{self.get_name()}: profile {self.config.profile_name!r} "
+            raise ros.StartRefused(f"{self.get_name()}: profile {self.config.profile_name!r} "
                                f"leaves the enforced limits: {violations[0].describe()}"
                                + (f" (and {len(violations) - 1} more)"
                                   if len(violations) > 1 else ""))
         for violation in violations:
             self.get_logger().warning(f"reference leaves a limit: {violation.describe()}")
 
-        self.publisher = self.create_publisher(JointTrajectory, "/exo/reference", REFERENCE_QOS)
-        self.create_subscription(Clock, "/clock", self._on_clock, PACING_QOS)
+        self.publisher = self.create_publisher(JointTrajectory, "/exo/reference", ros.REFERENCE_QOS)
+        self.create_subscription(Clock, "/clock", self._on_clock, ros.PACING_QOS)
         self.sent = 0  # samples published so far
         self._send_until(0)
 
@@ -73,7 +65,7 @@ class TrajectoryNode(Node):
 
 
 def main(args=None) -> int:
-    return run_node(TrajectoryNode, args)
+    return ros.run_node(TrajectoryNode, args)
 
 
 if __name__ == "__main__":

@@ -4,7 +4,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from exo_common.params import ParamSpec, period_spec, resolve
+from exo_common.params import ParamsConfig, ParamSpec, period_spec
 
 from .limits import JointLimits
 from .profiles import PROFILES, make_profile
@@ -59,7 +59,10 @@ TRAJECTORY_NODE_PARAM_SPECS = TRAJECTORY_PARAM_SPECS + (
 
 
 @dataclass(frozen=True)
-class TrajectoryConfig:
+class TrajectoryConfig(ParamsConfig):
+    """The reference's resolved parameters: the profile, the run's length, the stride's
+    period and wrap blend (``cga_stride``), and the joint limits it is checked against."""
+
     profile_name: str
     duration: float
     period: float
@@ -70,8 +73,7 @@ class TrajectoryConfig:
     SPECS = TRAJECTORY_PARAM_SPECS
 
     @classmethod
-    def from_params(cls, values: dict) -> "TrajectoryConfig":
-        r = resolve(TRAJECTORY_PARAM_SPECS, values)
+    def from_resolved(cls, r: dict) -> "TrajectoryConfig":
         limits, enforce = limits_from_params(r)
         config = cls(r["profile"], r["duration"], r["stride.period"], r["stride.blend"],
                      limits, enforce)

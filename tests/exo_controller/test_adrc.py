@@ -55,7 +55,7 @@ def test_torque_is_saturated_and_the_eso_receives_the_applied_torque(b0_mode):
     gains = AdrcGains(b0_mode=b0_mode, b0=(2.0, 3.0), torque_limit=limit)
     controller = AdrcController(gains, "pd_adrc")
     nominal = ExoskeletonModel(controller.nominal.params)
-    manual = [DiscreteESO(98.0), DiscreteESO(98.0)]
+    manual = [DiscreteESO(98.0, "zoh"), DiscreteESO(98.0, "zoh")]
     q = [0.0, 0.0]
     v_applied = (0.0, 0.0)
     for k in range(300):

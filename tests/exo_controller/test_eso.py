@@ -94,4 +94,4 @@ def test_discrete_observer_approaches_the_continuous_one_as_dt_shrinks(method):
 
 def test_eso_refuses_a_non_positive_bandwidth():
     with pytest.raises(ValueError, match="eso.bandwidth"):
-        DiscreteESO(0.0)
+        DiscreteESO(0.0, "zoh")

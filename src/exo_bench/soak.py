@@ -21,7 +21,7 @@ from pathlib import Path
 
 from exo_bringup.orchestrator import RunRequest, run_graph
 from exo_bringup.recorder import PER_SAMPLE_TOPICS
-from exo_cli.main import parse_rt_priority
+from exo_common.realtime import parse_rt_priority
 from exo_sim.scenario import load_scenario
 
 NODES = ("exo_plant", "exo_trajectory", "exo_controller", "exo_metrics")

@@ -16,6 +16,7 @@ from pathlib import Path
 
 from exo_common.data import config_dir
 from exo_common.errors import Diverged, ExoError, UsageError
+from exo_common.realtime import parse_rt_priority
 from exo_controller.adrc import CONTROLLER_TYPES
 from exo_sim.offline import Switch, run_offline
 from exo_sim.results import metrics_table, write_metrics_json
@@ -38,12 +39,6 @@ def _switch(text: str) -> Switch:
         return Switch.parse(text)
     except UsageError as err:
         raise argparse.ArgumentTypeError(str(err)) from None
-
-
-def parse_rt_priority(text: str) -> int:
-    if not (text.isascii() and text.isdigit() and 0 <= int(text) <= 99):
-        raise argparse.ArgumentTypeError(f"expected an integer in 0..99, got {text!r}")
-    return int(text)
 
 
 PARAMS_FILE_HELP = ("a standard ROS 2 parameter file layered last, after the scenario's "

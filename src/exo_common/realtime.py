@@ -6,6 +6,7 @@ orchestrator sets ``EXO_RT_PRIORITY`` for the processes of the critical path.
 """
 from __future__ import annotations
 
+import argparse
 import os
 
 RT_PRIORITY_ENV = "EXO_RT_PRIORITY"
@@ -70,3 +71,10 @@ class fifo_thread:
             except ProcessLookupError:
                 pass  # the thread ended meanwhile
         self._saved = None
+
+
+def parse_rt_priority(text: str) -> int:
+    """An ``--rt-priority`` option's value: a SCHED_FIFO priority, 0 (normal scheduling) to 99."""
+    if not (text.isascii() and text.isdigit() and 0 <= int(text) <= 99):
+        raise argparse.ArgumentTypeError(f"expected an integer in 0..99, got {text!r}")
+    return int(text)

@@ -33,12 +33,14 @@ def _assert_a_valid_png(path):
 
 @pytest.fixture(scope="module")
 def report(tmp_path_factory):
+    """exo paper's twelve graph runs: each test that uses them is marked ros."""
     out = tmp_path_factory.mktemp("paper")
     result = _exo("paper", "--out", str(out), "--duration", "2.5")
     assert result.returncode == 0, result.stderr
     return out, result.stdout
 
 
+@pytest.mark.ros
 def test_one_progress_line_per_run_and_the_report_path_last(report):
     out, stdout = report
     lines = stdout.strip().splitlines()
@@ -46,6 +48,7 @@ def test_one_progress_line_per_run_and_the_report_path_last(report):
     assert lines[-1] == f"report: {out / 'report.md'}"
 
 
+@pytest.mark.ros
 def test_every_table_cell_is_the_runs_metrics_json_or_the_papers(report):
     out, _ = report
     text = (out / "report.md").read_text()
@@ -70,6 +73,7 @@ def test_every_table_cell_is_the_runs_metrics_json_or_the_papers(report):
 
 @pytest.mark.parametrize("section, scenarios", [
     ("## The paper's claims", paper.PAPER), ("## Our extension", paper.STRIDE)])
+@pytest.mark.ros
 def test_the_numbers_of_the_verdicts_are_the_runs_metrics_json(report, section, scenarios):
     out, _ = report
     text = (out / "report.md").read_text()
@@ -91,6 +95,7 @@ def test_the_numbers_of_the_verdicts_are_the_runs_metrics_json(report, section, 
             assert f"{scenario} {paper.LAW_NAMES[law]}: hip {hip:.4g}, knee {knee:.4g}" in row(4)
 
 
+@pytest.mark.ros
 def test_the_largest_errors_are_those_of_the_runs(report):
     out, _ = report
     text = (out / "report.md").read_text()
@@ -104,6 +109,7 @@ def test_the_largest_errors_are_those_of_the_runs(report):
                 assert whole_run == f"{document[joint]['max_abs_error']:.4g}", (scenario, law)
 
 
+@pytest.mark.ros
 def test_every_figure_is_a_png_and_linked_from_the_report(report):
     out, _ = report
     text = (out / "report.md").read_text()
@@ -118,6 +124,7 @@ def test_every_figure_is_a_png_and_linked_from_the_report(report):
         assert f"figures/effect_{scenario}.png" in text
 
 
+@pytest.mark.ros
 def test_every_run_left_a_bag_and_metrics_json(report):
     out, _ = report
     for scenario in (*paper.PAPER.scenarios, *paper.STRIDE.scenarios):
@@ -126,6 +133,7 @@ def test_every_run_left_a_bag_and_metrics_json(report):
             assert (out / "runs" / f"{scenario}_{law}" / "metrics.json").is_file()
 
 
+@pytest.mark.ros
 def test_the_report_regenerates_from_the_bags_alone(report):
     out, _ = report
     before = (out / "report.md").read_text().split("\n", 3)[3]  # past the timestamp line
@@ -134,6 +142,7 @@ def test_the_report_regenerates_from_the_bags_alone(report):
     assert (out / "report.md").read_text().split("\n", 3)[3] == before
 
 
+@pytest.mark.ros
 def test_exo_plot_draws_the_figures_of_one_bag_beside_it(report):
     out, _ = report
     bag = out / "bags" / "paper_hip_disturbance_sm_adrc"
@@ -156,6 +165,7 @@ def test_a_combination_that_would_mislead_is_refused_in_one_line(args, named):
     assert named in result.stderr
 
 
+@pytest.mark.ros
 def test_the_report_decides_the_range_of_motion_from_the_limits(report):
     out, _ = report
     limits = load_scenario("paper_nominal").trajectory.limits

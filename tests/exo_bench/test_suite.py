@@ -39,6 +39,7 @@ def _spread(section):
     assert all(_number(v) for v in section["values"])
 
 
+@pytest.mark.ros
 def test_quick_bench_writes_the_documented_json(tmp_path):
     out = tmp_path / "bench.json"
     result = subprocess.run([sys.executable, "-m", "exo_cli", "bench", "--quick", "--out",

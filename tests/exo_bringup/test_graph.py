@@ -19,6 +19,8 @@ from exo_common.realtime import fifo_permitted
 from exo_sim.offline import Switch, run_offline
 from exo_sim.scenario import load_scenario
 
+pytestmark = pytest.mark.ros
+
 PAPER = ("paper_nominal", "paper_hip_disturbance", "paper_knee_disturbance")
 LAWS = ("pd_adrc", "sm_adrc")
 

@@ -22,6 +22,8 @@ from exo_trajectory.node import TrajectoryNode
 from exo_trajectory.profiles import CgaPaper
 from tests.rosutil import Graph
 
+pytestmark = pytest.mark.ros
+
 DT_NS = 1_000_000
 PROFILE = CgaPaper()
 

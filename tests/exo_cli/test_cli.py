@@ -177,6 +177,7 @@ def test_controller_limits_in_the_wrong_order_are_refused_at_load(config):
      "w0 * dt < 1"),
     ("exo_plant.node", "dt: 0.0", "dt"),
 ])
+@pytest.mark.ros
 def test_a_node_started_alone_refuses_bad_parameters_in_one_line(tmp_path, module, parameters,
                                                                  fragment):
     """What a user sees starting a node's executable with a bad parameter file."""

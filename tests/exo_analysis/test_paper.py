@@ -14,9 +14,10 @@ from exo_analysis.paper import DisturbanceEffect, Finding, RunSummary, verdicts
 from exo_sim.scenario import load_scenario
 from exo_trajectory.limits import JointLimits
 from exo_trajectory.profiles import CgaPaper
+from tests.cliutil import exo
 
 
-def _exo(*args, timeout=600):
+def _exo_subprocess(*args, timeout=600):
     return subprocess.run([sys.executable, "-m", "exo_cli", *args], capture_output=True,
                           text=True, timeout=timeout)
 
@@ -35,7 +36,7 @@ def _assert_a_valid_png(path):
 def report(tmp_path_factory):
     """exo paper's twelve graph runs: each test that uses them is marked ros."""
     out = tmp_path_factory.mktemp("paper")
-    result = _exo("paper", "--out", str(out), "--duration", "2.5")
+    result = _exo_subprocess("paper", "--out", str(out), "--duration", "2.5")
     assert result.returncode == 0, result.stderr
     return out, result.stdout
 
@@ -137,7 +138,7 @@ def test_every_run_left_a_bag_and_metrics_json(report):
 def test_the_report_regenerates_from_the_bags_alone(report):
     out, _ = report
     before = (out / "report.md").read_text().split("\n", 3)[3]  # past the timestamp line
-    result = _exo("paper", "--out", str(out), "--from-bags", timeout=300)
+    result = _exo_subprocess("paper", "--out", str(out), "--from-bags", timeout=300)
     assert result.returncode == 0, result.stderr
     assert (out / "report.md").read_text().split("\n", 3)[3] == before
 
@@ -146,7 +147,7 @@ def test_the_report_regenerates_from_the_bags_alone(report):
 def test_exo_plot_draws_the_figures_of_one_bag_beside_it(report):
     out, _ = report
     bag = out / "bags" / "paper_hip_disturbance_sm_adrc"
-    result = _exo("plot", str(bag), timeout=120)
+    result = _exo_subprocess("plot", str(bag), timeout=120)
     assert result.returncode == 0, result.stderr
     figures = bag.parent / f"{bag.name}_figures"
     names = sorted(p.name for p in figures.glob("*.png"))
@@ -159,7 +160,7 @@ def test_exo_plot_draws_the_figures_of_one_bag_beside_it(report):
 @pytest.mark.parametrize("args, named", [(("--from-bags", "--duration", "3"), "--from-bags"),
                                          (("--study", "--duration", "3"), "give --out DIR")])
 def test_a_combination_that_would_mislead_is_refused_in_one_line(args, named):
-    result = _exo("paper", *args, timeout=60)
+    result = exo("paper", *args)
     assert result.returncode == 2 and result.stdout == ""
     assert result.stderr.startswith("exo: error: ") and result.stderr.count("\n") == 1
     assert named in result.stderr

@@ -9,16 +9,9 @@ from pathlib import Path
 import pytest
 
 from exo_sim.scenario import config_dir, load_scenario
+from tests.cliutil import exo
 
-EXO = [sys.executable, "-m", "exo_cli"]
-
-
-def _exo(*args, config=None, cwd=None):
-    env = dict(os.environ)
-    if config is not None:
-        env["EXO_CONFIG_DIR"] = str(config)
-    return subprocess.run(EXO + list(args), capture_output=True, text=True, env=env, cwd=cwd,
-                          timeout=120)
+EXO_SCRIPT = Path(sys.executable).parent / "exo"  # the console script pip installed
 
 
 @pytest.fixture
@@ -49,12 +42,27 @@ def _assert_refused(config, text, *fragments):
     """A scenario file holding ``text`` makes exo offline exit 2 with one line naming the
     file and ``fragments``."""
     path = _scenario(config, "refused", text)
-    _assert_one_line_error(_exo("offline", "--scenario", "refused", config=config), str(path),
+    _assert_one_line_error(exo("offline", "--scenario", "refused", config=config), str(path),
                            *fragments)
 
 
+def test_the_console_script_exits_2_with_one_line_on_a_usage_error():
+    result = subprocess.run([str(EXO_SCRIPT), "offline", "--scenario", "moonwalk"],
+                            capture_output=True, text=True, timeout=120)
+    _assert_one_line_error(result, "moonwalk", "paper_nominal")
+
+
+def test_python_m_exo_cli_runs_and_writes_metrics_json(tmp_path):
+    result = subprocess.run([sys.executable, "-m", "exo_cli", "offline", "--scenario",
+                             "paper_nominal", "--duration", "0.2", "--out", str(tmp_path)],
+                            capture_output=True, text=True, timeout=120)
+    assert result.returncode == 0, result.stderr
+    assert json.loads((tmp_path / "metrics.json").read_text())["samples"] == 200
+    assert f"wrote {tmp_path / 'metrics.json'}" in result.stdout
+
+
 def test_unknown_scenario_exits_2_with_one_line():
-    _assert_one_line_error(_exo("offline", "--scenario", "moonwalk"), "moonwalk",
+    _assert_one_line_error(exo("offline", "--scenario", "moonwalk"), "moonwalk",
                            "paper_nominal")
 
 
@@ -82,7 +90,7 @@ def test_unknown_node_is_refused(config):
 
 
 def test_scenarios_lists_each_with_its_description():
-    result = _exo("scenarios")
+    result = exo("scenarios")
     assert result.returncode == 0
     lines = result.stdout.strip().splitlines()
     names = [line.split()[0] for line in lines]
@@ -93,7 +101,7 @@ def test_scenarios_lists_each_with_its_description():
 
 
 def test_offline_writes_metrics_json_with_the_spec_schema(tmp_path):
-    result = _exo("offline", "--scenario", "paper_knee_disturbance", "--controller", "sm_adrc",
+    result = exo("offline", "--scenario", "paper_knee_disturbance", "--controller", "sm_adrc",
                   "--duration", "1.0", "--switch", "0.5=pd_adrc", "--out", str(tmp_path))
     assert result.returncode == 0, result.stderr
     document = json.loads((tmp_path / "metrics.json").read_text())
@@ -109,7 +117,7 @@ def test_offline_writes_metrics_json_with_the_spec_schema(tmp_path):
 
 
 def test_bad_switch_option_exits_2_in_one_line():
-    _assert_one_line_error(_exo("offline", "--scenario", "paper_nominal", "--switch",
+    _assert_one_line_error(exo("offline", "--scenario", "paper_nominal", "--switch",
                                 "soon=sm_adrc"), "--switch", "expected T=C")
 
 
@@ -131,29 +139,27 @@ def test_an_unstable_euler_observer_is_refused(config):
 
 @pytest.mark.parametrize("duration", ["inf", "nan", "0", "5000"])
 def test_a_bad_duration_is_refused_in_one_line(duration):
-    _assert_one_line_error(_exo("offline", "--scenario", "paper_nominal", "--duration",
+    _assert_one_line_error(exo("offline", "--scenario", "paper_nominal", "--duration",
                                 duration), "exo_trajectory.duration")
 
 
 def test_bag_metrics_on_something_that_is_not_a_bag(tmp_path):
-    _assert_one_line_error(_exo("bag-metrics", str(tmp_path)), "not a rosbag2 bag")
+    _assert_one_line_error(exo("bag-metrics", str(tmp_path)), "not a rosbag2 bag")
 
 
 def test_run_refuses_an_existing_bag_directory_before_starting(tmp_path):
-    _assert_one_line_error(_exo("run", "--scenario", "paper_nominal", "--bag", str(tmp_path)),
+    _assert_one_line_error(exo("run", "--scenario", "paper_nominal", "--bag", str(tmp_path)),
                            "already exists")
 
 
 def test_run_refuses_an_invalid_domain(tmp_path):
-    env = dict(os.environ, ROS_DOMAIN_ID="abc")
-    result = subprocess.run(EXO + ["run", "--scenario", "paper_nominal", "--out", str(tmp_path)],
-                            capture_output=True, text=True, env=env, timeout=60)
-    _assert_one_line_error(result, "ROS_DOMAIN_ID")
+    _assert_one_line_error(exo("run", "--scenario", "paper_nominal", "--out", str(tmp_path),
+                                env={"ROS_DOMAIN_ID": "abc"}), "ROS_DOMAIN_ID")
 
 
 @pytest.mark.parametrize("value", ["-1", "100", "high"])
 def test_an_invalid_rt_priority_is_refused_in_one_line(value):
-    result = _exo("run", "--scenario", "paper_nominal", "--rt-priority", value)
+    result = exo("run", "--scenario", "paper_nominal", "--rt-priority", value)
     assert result.returncode == 2
     assert result.stderr.strip() == (f"exo: error: run: argument --rt-priority: expected "
                                       f"an integer in 0..99, got {value!r} (see exo run --help)")
@@ -217,7 +223,7 @@ def test_a_parameter_set_by_exo_run_is_refused_in_a_scenario_file(config, node, 
 def test_a_diverging_closed_loop_exits_1_and_says_so(config):
     _scenario(config, "diverging", "exo_controller:\n  ros__parameters:\n"
               "    b0: [0.000001, 0.000001]\n    torque_limit: [1.0e9, 1.0e9]\n")
-    result = _exo("offline", "--scenario", "diverging", config=config)
+    result = exo("offline", "--scenario", "diverging", config=config)
     assert result.returncode == 1
     assert result.stderr.strip().splitlines() == [result.stderr.strip()]
     assert "diverged" in result.stderr and "non-finite at t =" in result.stderr

@@ -6,7 +6,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: setup demo test test-fast bench clean
+.PHONY: setup demo test test-fast mutation bench clean
 
 setup: $(STAMP)
 
@@ -30,8 +30,23 @@ test-fast: $(STAMP)
 	if [ -s $(TRIPWIRE) ]; then echo "ROS started in make test-fast:"; cat $(TRIPWIRE); exit 1; fi; \
 	exit $$status
 
+# Mutation testing of the modules in pyproject.toml [tool.mutmut] only_mutate, against the
+# fast tests it names; a fresh run each time. MUTANTS narrows it (e.g. MUTANTS='exo_plant.model.*'),
+# JOBS is the number of worker processes. Prints the survivors, then the score per module.
+MUTANTS ?=
+JOBS ?= 2
+mutation: $(STAMP)
+	rm -rf mutants && mkdir mutants
+	$(BIN)/mutmut run --max-children $(JOBS) $(MUTANTS) > mutants/run.log 2>&1 \
+	    || { tail -20 mutants/run.log; exit 1; }
+	$(BIN)/mutmut results
+	$(BIN)/mutmut results --all true | awk '{ split($$1, name, "."); module = name[1] "." name[2]; \
+	    total[module]++; if ($$2 == "killed" || $$2 == "timeout") killed[module]++ } \
+	    END { for (m in total) printf "%-26s %4d of %4d mutants killed (%5.1f%%)\n", m, \
+	          killed[m], total[m], 100 * killed[m] / total[m] }' | sort
+
 bench: $(STAMP)
 	$(BIN)/exo bench --out results/bench.json
 
 clean:
-	rm -rf $(VENV) results build src/*.egg-info
+	rm -rf $(VENV) results build src/*.egg-info mutants

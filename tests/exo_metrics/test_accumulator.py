@@ -2,8 +2,10 @@
 import math
 
 import pytest
+from hypothesis import given
+from hypothesis import strategies as st
 
-from exo_metrics.accumulator import MetricsAccumulator
+from exo_metrics.accumulator import INDICES, MetricsAccumulator
 
 DT = 0.001
 T = 2.0
@@ -103,3 +105,104 @@ def test_the_reference_buffer_forgets_what_is_behind():
     assert buffer.get(3) is None and buffer.get(4) == (4.0,) * 6 and len(buffer) == 6
     buffer.add(0, [(1.0,) * 6])  # late, already behind: not kept
     assert buffer.get(0) is None
+
+
+# Four samples (e_hip, e_knee, u_hip, u_knee) every HAND_DT = 0.5 s, in binary fractions so that
+# every sum below is exact. The joints differ in every index, the first torques are not zero
+# (TV(u) counts from the second sample), and the hip's second error exceeds the knee's
+# largest but not the hip's own.
+HAND_DT = 0.5
+HAND_SAMPLES = [(2.0, -0.5, 1.0, 2.0),
+                (-1.0, 0.25, 3.0, 2.0),
+                (0.5, 0.75, -1.0, 6.0),
+                (0.0, -1.5, -1.0, 1.0)]
+HAND_INDICES = {
+    "hip": {"iae": (2 + 1 + 0.5 + 0) * HAND_DT,                   # 1.75
+            "ise": (4 + 1 + 0.25 + 0) * HAND_DT,                  # 2.625
+            "rmse": math.sqrt((4 + 1 + 0.25 + 0) / 4),            # sqrt(1.3125)
+            "max_abs_error": 2.0,
+            "iau": (1 + 3 + 1 + 1) * HAND_DT,                     # 3.0
+            "tv_u": (2 + 4 + 0) / (4 * HAND_DT)},                 # 3.0
+    "knee": {"iae": (0.5 + 0.25 + 0.75 + 1.5) * HAND_DT,          # 1.5
+             "ise": (0.25 + 0.0625 + 0.5625 + 2.25) * HAND_DT,    # 1.5625
+             "rmse": math.sqrt((0.25 + 0.0625 + 0.5625 + 2.25) / 4),  # sqrt(0.78125)
+             "max_abs_error": 1.5,
+             "iau": (2 + 2 + 6 + 1) * HAND_DT,                    # 5.5
+             "tv_u": (0 + 4 + 5) / (4 * HAND_DT)},                # 4.5
+}
+
+
+def _hand_run(metrics=None):
+    metrics = metrics or MetricsAccumulator(HAND_DT)
+    for sample in HAND_SAMPLES:
+        metrics.update(*sample)
+    return metrics.result()
+
+
+def test_the_hand_computed_case_covers_every_index_of_both_joints():
+    assert set(_hand_run()) == set(HAND_INDICES)
+    assert all(set(indices) == set(INDICES) for indices in HAND_INDICES.values())
+
+
+@pytest.mark.parametrize("joint", ["hip", "knee"])
+@pytest.mark.parametrize("index", INDICES)
+def test_each_index_of_each_joint_equals_its_hand_computed_value(joint, index):
+    assert _hand_run()[joint][index] == pytest.approx(HAND_INDICES[joint][index], rel=1e-15)
+
+
+def test_reset_forgets_every_sum_the_sample_count_and_the_last_torque():
+    metrics = MetricsAccumulator(HAND_DT)
+    for _ in range(3):
+        metrics.update(0.3, -7.0, 40.0, -90.0)
+    metrics.reset()
+    assert metrics.samples == 0
+    assert _hand_run(metrics) == _hand_run()
+
+
+@pytest.mark.parametrize("dt", [0.0, -0.001, math.inf, math.nan])
+def test_a_period_that_is_not_a_positive_number_is_refused(dt):
+    with pytest.raises(ValueError, match="dt: expected a number > 0"):
+        MetricsAccumulator(dt)
+
+
+_VALUE = st.floats(-100.0, 100.0, allow_nan=False)
+_SAMPLES = st.lists(st.tuples(_VALUE, _VALUE, _VALUE, _VALUE), min_size=1, max_size=30)
+
+
+def _indices(samples, dt=0.001):
+    metrics = MetricsAccumulator(dt)
+    for sample in samples:
+        metrics.update(*sample)
+    return metrics.result()
+
+
+@given(_SAMPLES, _SAMPLES)
+def test_the_indices_of_a_run_are_those_of_its_two_halves_combined(first, second):
+    """Integrals add, the maximum is the larger, TV gains the jump between the halves."""
+    dt = 0.001
+    whole, a, b = _indices(first + second, dt), _indices(first, dt), _indices(second, dt)
+    n_a, n_b = len(first), len(second)
+    for i, joint in enumerate(("hip", "knee")):
+        jump = abs(second[0][2 + i] - first[-1][2 + i])
+        expected = {
+            "iae": a[joint]["iae"] + b[joint]["iae"],
+            "ise": a[joint]["ise"] + b[joint]["ise"],
+            "iau": a[joint]["iau"] + b[joint]["iau"],
+            "max_abs_error": max(a[joint]["max_abs_error"], b[joint]["max_abs_error"]),
+            "rmse": math.sqrt((a[joint]["rmse"] ** 2 * n_a + b[joint]["rmse"] ** 2 * n_b)
+                              / (n_a + n_b)),
+            "tv_u": (a[joint]["tv_u"] * n_a * dt + b[joint]["tv_u"] * n_b * dt + jump)
+            / ((n_a + n_b) * dt),
+        }
+        for index, value in expected.items():
+            assert whole[joint][index] == pytest.approx(value, rel=1e-9, abs=1e-9), \
+                (joint, index)
+
+
+@given(_SAMPLES, st.randoms(use_true_random=False))
+def test_each_joints_indices_depend_on_its_own_samples_only(samples, random):
+    other = [(e1, random.uniform(-100, 100), u1, random.uniform(-100, 100))
+             for e1, _, u1, _ in samples]
+    assert _indices(samples)["hip"] == _indices(other)["hip"]
+    swapped = [(e2, e1, u2, u1) for e1, e2, u1, u2 in samples]
+    assert _indices(samples)["knee"] == _indices(swapped)["hip"]

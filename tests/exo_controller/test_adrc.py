@@ -4,12 +4,14 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
+from hypothesis import given
+from hypothesis import strategies as st
 
 from exo_common.params import ParameterError
 from exo_controller.adrc import AdrcController, AdrcGains, ControllerConfig
 from exo_controller.errors import DivergenceError, NonFiniteInputError, TimeWentBackwardsError
 from exo_controller.eso import DiscreteESO
-from exo_plant.model import ExoskeletonModel
+from exo_plant.model import ExoskeletonModel, PlantParams
 
 DT = 0.001
 STEP = (1.0, 0.0, 0.0, 1.0, 0.0, 0.0)  # yd = 1 on both joints, at rest
@@ -122,7 +124,7 @@ def test_dt_zero_returns_the_previous_torque_and_changes_nothing():
 def test_negative_dt_raises_and_changes_nothing():
     controller = AdrcController(AdrcGains(), "pd_adrc")
     controller.compute(0.0, 0.0, STEP, DT)
-    with pytest.raises(TimeWentBackwardsError):
+    with pytest.raises(TimeWentBackwardsError, match="dt: expected >= 0, got -0.001"):
         controller.compute(0.1, 0.0, STEP, -DT)
     assert controller.observers[0].z1 == 0.0
 
@@ -146,8 +148,8 @@ def test_first_call_initialises_the_observers_at_the_measurement():
 
 
 @pytest.mark.parametrize("switching, s, expected", [
-    ("sign", 0.3, 1.0), ("sign", -0.3, -1.0), ("sat", 0.3, 0.6), ("sat", -3.0, -1.0),
-    ("tanh", 0.3, math.tanh(0.6)),
+    ("sign", 0.3, 1.0), ("sign", -0.3, -1.0), ("sign", 0.0, 0.0), ("sat", 0.3, 0.6),
+    ("sat", -3.0, -1.0), ("sat", 3.0, 1.0), ("tanh", 0.3, math.tanh(0.6)),
 ])
 def test_sm_adrc_switching_functions(switching, s, expected):
     """u0 = (|yd''| + K + c|e'|) sw(s) with e = 0, so s = e' (phi = 0.5)."""
@@ -225,5 +227,130 @@ def test_a_diverged_observer_raises_instead_of_returning_a_torque():
     controller = AdrcController(AdrcGains(), "pd_adrc")
     controller.compute(0.0, 0.0, STEP, DT)
     controller.observers[0].z3 = math.inf
-    with pytest.raises(DivergenceError):
+    with pytest.raises(DivergenceError, match="observer state is not finite .* reset"):
         controller.compute(0.0, 0.0, STEP, DT)
+
+
+def _gains(**changes) -> AdrcGains:
+    """Every gain given here, not taken from the dataclass defaults; ``changes`` on top."""
+    explicit = dict(b0_mode="scalar", b0=(0.5, 2.0), eso_bandwidth=(98.0, 98.0),
+                    eso_discretization="zoh", kp=(4.0, 9.0), kd=(2.0, 3.0), sm_K=(3.0, 5.0),
+                    sm_c=(2.0, 0.5), sm_switching="sign", sm_boundary_layer=(1.0, 1.0),
+                    torque_limit=(500.0, 500.0))
+    return AdrcGains(**(explicit | changes))
+
+
+TEXTBOOK = PlantParams(variant="textbook")
+
+
+def test_the_first_pd_adrc_torque_is_the_law_at_the_measured_position():
+    """First call: z = (q, 0, 0), so u_i = (kp_i (yd_i - q_i) + kd_i yd'_i) / b0_i."""
+    controller = AdrcController(_gains(), "pd_adrc", TEXTBOOK)
+    u = controller.compute(0.1, -0.2, (0.3, 0.5, 7.0, -0.6, -0.25, 9.0), DT)
+    assert u == pytest.approx(((4.0 * 0.2 + 2.0 * 0.5) / 0.5,        # 3.6
+                               (9.0 * -0.4 + 3.0 * -0.25) / 2.0),    # -2.175
+                              rel=1e-12)
+
+
+def test_the_first_sm_adrc_torque_is_the_law_at_the_measured_position():
+    """First call: e = yd - q, e' = yd', s = e' + c e, u0 = (|yd''| + K + c |e'|) sign(s).
+    Each joint's s has the sign of c e, not of e', so the surface's slope is tested."""
+    controller = AdrcController(_gains(), "sm_adrc", TEXTBOOK)
+    u = controller.compute(1.0, 0.0, (0.0, 1.0, 4.0, 0.5, -0.1, -2.0), DT)
+    # hip: s = 1 + 2 (-1) < 0, u0 = -(4 + 3 + 2 * 1); knee: s = -0.1 + 0.5 * 0.5 > 0,
+    # u0 = 2 + 5 + 0.5 * 0.1
+    assert u == pytest.approx((-9.0 / 0.5, 7.05 / 2.0), rel=1e-12)
+
+
+def test_in_inertia_mode_the_torque_is_the_nominal_inertia_times_the_acceleration():
+    """u = M_hat(q) v, with M_hat from the controller's own nominal model."""
+    nominal = PlantParams(variant="textbook", m2=5.0, I2=0.1)
+    controller = AdrcController(_gains(b0_mode="inertia"), "pd_adrc", nominal)
+    q, reference = (0.1, -0.7), (0.3, 0.5, 0.0, -0.6, -0.25, 0.0)
+    u = controller.compute(*q, reference, DT)
+    v = (4.0 * 0.2 + 2.0 * 0.5, 9.0 * 0.1 + 3.0 * -0.25)
+    np.testing.assert_allclose(u, ExoskeletonModel(nominal).mass_matrix(q) @ v, rtol=1e-12)
+
+
+@given(st.floats(-100.0, 100.0), st.floats(-100.0, 100.0), st.floats(-3.2, 3.2))
+def test_in_inertia_mode_the_observer_input_is_the_inverse_inertia_times_the_torque(u1, u2, q2):
+    controller = AdrcController(_gains(b0_mode="inertia"), "pd_adrc", TEXTBOOK)
+    v = controller.acceleration_input(u1, u2, q2)
+    m = ExoskeletonModel(TEXTBOOK).mass_matrix((0.0, q2))
+    np.testing.assert_allclose(m @ v, (u1, u2), rtol=1e-9, atol=1e-9)
+
+
+@pytest.mark.parametrize("position", range(11))
+def test_every_input_is_checked_for_a_non_finite_value(position):
+    """q1, q2, dt, the six reference values and the two applied torques, one at a time."""
+    controller = AdrcController(_gains(), "pd_adrc", TEXTBOOK)
+    controller.compute(0.0, 0.0, STEP, DT)
+    inputs = [0.0, 0.0, DT, *STEP, 0.0, 0.0]
+    inputs[position] = math.nan
+    q1, q2, dt, *rest = inputs
+    with pytest.raises(NonFiniteInputError, match="non-finite input: q="):
+        controller.compute(q1, q2, tuple(rest[:6]), dt, applied=tuple(rest[6:]))
+
+
+@pytest.mark.parametrize("signs", [(1.0, -1.0), (-1.0, 1.0)])
+def test_a_torque_exactly_at_its_limit_passes_and_a_larger_one_is_clamped_and_counted(signs):
+    gains = _gains(b0=(1.0, 1.0), kp=(1.0, 1.0), kd=(0.0, 0.0), torque_limit=(2.0, 3.0))
+    at_limit = AdrcController(gains, "pd_adrc", TEXTBOOK)
+    # first call: u = kp (yd - q) / b0 = yd with q = 0
+    assert at_limit.compute(0.0, 0.0, (2.0 * signs[0], 0, 0, 3.0 * signs[1], 0, 0), DT) == \
+        (2.0 * signs[0], 3.0 * signs[1])
+    assert at_limit.saturated_ticks == [0, 0]
+    beyond = AdrcController(gains, "pd_adrc", TEXTBOOK)
+    assert beyond.compute(0.0, 0.0, (9.0 * signs[0], 0, 0, -9.0 * signs[0], 0, 0), DT) == \
+        (2.0 * signs[0], -3.0 * signs[0])
+    assert beyond.saturated_ticks == [1, 1]
+
+
+def test_reset_forgets_the_observers_the_torque_and_the_counts_and_keeps_the_law():
+    controller = AdrcController(_gains(torque_limit=(1.0, 1.0)), "sm_adrc", TEXTBOOK)
+    for k in range(5):
+        controller.compute(0.01 * k, -0.01 * k, STEP, DT)
+    controller.reset()
+    assert controller.torque == (0.0, 0.0) and controller.saturated_ticks == [0, 0]
+    assert controller.controller_type == "sm_adrc"
+    controller.compute(0.3, -0.4, STEP, DT)  # the first call again: observers at q
+    assert [(o.z1, o.z2, o.z3) for o in controller.observers] == [(0.3, 0.0, 0.0),
+                                                                  (-0.4, 0.0, 0.0)]
+
+
+def test_an_unstable_euler_observer_is_refused_when_the_controller_is_made():
+    message = (r"^eso.bandwidth: with eso.discretization euler, expected w0 \* dt < 1 "
+               r"\(its poles are at 1 - w0 dt\), got w0 \* dt = 3$")
+    gains = _gains(eso_discretization="euler", eso_bandwidth=(3000.0, 98.0))
+    with pytest.raises(ParameterError, match=message):
+        AdrcController(gains, "pd_adrc", TEXTBOOK, dt=DT)
+    with pytest.raises(ParameterError, match=message):
+        ControllerConfig.from_params({"dt": DT, "eso.discretization": "euler",
+                                      "eso.bandwidth": [3000.0, 98.0]})
+
+
+def test_a_controller_from_its_config_has_the_configured_law_period_observers_and_model():
+    config = ControllerConfig.from_params({
+        "controller_type": "sm_adrc", "dt": 0.002, "eso.discretization": "euler",
+        "eso.bandwidth": [50.0, 60.0], "nominal_model.variant": "textbook",
+        "nominal_model.m2": 4.0})
+    assert config.dt == 0.002
+    controller = AdrcController.from_config(config)
+    assert (controller.controller_type, controller.period) == ("sm_adrc", 0.002)
+    assert [(o.bandwidth, o.discretization) for o in controller.observers] == \
+        [(50.0, "euler"), (60.0, "euler")]
+    assert controller.nominal.params == config.nominal_model
+    assert config.nominal_model.m2 == 4.0
+
+
+@pytest.mark.parametrize("parameter", ["torque_limit", "nonsense"])
+def test_retune_names_a_parameter_it_cannot_change(parameter):
+    controller = AdrcController(_gains(), "pd_adrc", TEXTBOOK)
+    with pytest.raises(ParameterError, match=f"^{parameter}: cannot be changed while running$"):
+        controller.retune(parameter, [1.0, 1.0])
+
+
+def test_retune_takes_a_string_gain():
+    controller = AdrcController(_gains(), "sm_adrc", TEXTBOOK)
+    controller.retune("sm.switching", "tanh")
+    assert controller.gains.sm_switching == "tanh"

@@ -3,6 +3,8 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import given
+from hypothesis import strategies as st
 
 from exo_controller.eso import DiscreteESO
 
@@ -92,6 +94,39 @@ def test_discrete_observer_approaches_the_continuous_one_as_dt_shrinks(method):
     assert np.all(errors[1] < 2e-2)
 
 
-def test_eso_refuses_a_non_positive_bandwidth():
-    with pytest.raises(ValueError, match="eso.bandwidth"):
-        DiscreteESO(0.0)
+@pytest.mark.parametrize("bandwidth", [0.0, -1.0, math.inf, math.nan])
+def test_eso_refuses_a_bandwidth_that_is_not_a_positive_number(bandwidth):
+    with pytest.raises(ValueError, match="^eso.bandwidth: expected a number > 0, got "):
+        DiscreteESO(bandwidth)
+    eso = DiscreteESO(98.0)
+    with pytest.raises(ValueError, match="^eso.bandwidth: expected a number > 0, got "):
+        eso.retune(bandwidth)
+    assert eso.bandwidth == 98.0
+
+
+def test_any_positive_bandwidth_is_accepted():
+    eso = DiscreteESO(0.5)
+    eso.retune(0.25)
+    assert eso.bandwidth == 0.25
+
+
+def test_eso_refuses_an_unknown_discretization_naming_the_choices():
+    with pytest.raises(ValueError, match="^eso.discretization: expected one of zoh, euler, "
+                                         "got 'rk4'$"):
+        DiscreteESO(98.0, "rk4")
+
+
+_HELD_INPUTS = st.lists(st.floats(-50.0, 50.0), min_size=1, max_size=50)
+
+
+@given(st.floats(-1.0, 1.0), st.floats(-5.0, 5.0), st.floats(-20.0, 20.0), _HELD_INPUTS,
+       st.floats(1.0, 500.0), st.sampled_from([1e-4, 1e-3, 1e-2]))
+def test_the_zoh_observer_started_on_the_true_state_stays_on_it(y, dy, f, inputs, w0, dt):
+    """For y'' = f + v with f constant and v held over each period, the ZOH prediction is
+    the exact discretisation: the innovation stays zero and z stays (y, y', f)."""
+    eso = DiscreteESO(w0, "zoh")
+    eso.reset(y, dy, f)
+    for v in inputs:
+        y, dy = _double_integrator(y, dy, f, v, dt)
+        eso.update(y, v, dt)
+        assert (eso.z1, eso.z2, eso.z3) == pytest.approx((y, dy, f), rel=1e-9, abs=1e-9)

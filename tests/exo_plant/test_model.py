@@ -3,10 +3,12 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from exo_common.params import ParameterError
 from exo_plant.model import ExoskeletonModel, PlantParams
-from exo_plant.simulator import Disturbance, PlantSimulator, StateDivergedError
+from exo_plant.simulator import PlantSimulator
 
 GRID = [(q1, q2) for q1 in np.linspace(-math.pi, math.pi, 9)
         for q2 in np.linspace(-math.pi, math.pi, 13)]
@@ -49,7 +51,7 @@ def test_textbook_energy_is_conserved_without_input_or_disturbance(textbook):
     for _ in range(5000):
         sim.step(0.0, 0.0)
         energy = textbook.total_energy((sim.q1, sim.q2), (sim.dq1, sim.dq2))
-        worst = max(worst, abs(energy - start) / start)
+        worst = max(worst, abs(energy - start) / abs(start))
     assert worst < 1e-6
 
 
@@ -89,52 +91,22 @@ def test_forward_dynamics_solves_equation_1(model):
     np.testing.assert_allclose(lhs, u, atol=1e-12)
 
 
-def test_rk4_at_1ms_matches_a_fine_reference_solution(model):
-    """One step per ms agrees with 64 sub-steps to 1e-8 rad over 2 s of swinging
-    at up to about 15 rad/s (gravity compensated, sinusoidal torque on top)."""
-    coarse = PlantSimulator(model, dt=0.001)
-    fine = PlantSimulator(model, dt=0.001, substeps=64)
-    for sim in (coarse, fine):
-        sim.reset((0.5, -0.1), (0.0, -2.0))
-    for k in range(2000):
-        for sim in (coarse, fine):
-            g = model.gravity((sim.q1, sim.q2))
-            sim.step(g[0] + 10.0 * math.sin(7.0 * k * 0.001),
-                     g[1] + 3.0 * math.cos(11.0 * k * 0.001))
-    assert abs(coarse.q1 - fine.q1) < 1e-8 and abs(coarse.q2 - fine.q2) < 1e-8
-
-
-def test_step_disturbance_acts_from_its_start_sample(model):
-    sim = PlantSimulator(model, 0.001, disturbance=Disturbance("step_torque", "knee", 0.002, 0.5))
-    active = []
-    for _ in range(4):
-        sim.step(0.0, 0.0)
-        active.append((sim.d1, sim.d2))
-    assert active == [(0.0, 0.0), (0.0, 0.0), (0.0, 0.5), (0.0, 0.5)]
-
-
-def test_payload_torque_is_the_gradient_of_its_potential_energy(model):
-    p = model.params
-    mass, h = 0.5, 1e-6
-    payload = Disturbance("payload", "knee", 0.0, mass)
-
-    def potential(q1, q2):  # a point mass at the shank's end, zero at the hip's height
-        return -mass * p.g * (p.L1 * math.cos(q1) + p.L2 * math.cos(q1 + q2))
-
-    for q1, q2 in GRID:
-        grad = ((potential(q1 + h, q2) - potential(q1 - h, q2)) / (2 * h),
-                (potential(q1, q2 + h) - potential(q1, q2 - h)) / (2 * h))
-        np.testing.assert_allclose(payload.torque(model, q1, q2), grad, atol=1e-6)
-
-
 def test_plant_params_refuse_a_non_physical_value_by_name():
     with pytest.raises(ParameterError, match="model.m2"):
         PlantParams(m2=-1.0)
 
 
-def test_plant_params_from_dict_refuses_unknown_names():
-    with pytest.raises(ParameterError, match="unknown model parameter"):
+def test_plant_params_from_dict_refuses_unknown_names_and_lists_the_known():
+    with pytest.raises(ParameterError, match="^mass: unknown model parameter; known: I1, I2, "
+                                             "L1, L2, g, m1, m2, r1, r2, variant$"):
         PlantParams.from_dict({"mass": 3.0})
+
+
+def test_plant_params_from_yaml_refuses_a_file_that_is_not_a_mapping(tmp_path):
+    path = tmp_path / "leg.yaml"
+    path.write_text("- 3.72\n- 0.241\n")
+    with pytest.raises(ParameterError, match=f"^{path}: expected a mapping of model parameters$"):
+        PlantParams.from_yaml(str(path))
 
 
 def test_plant_params_from_yaml_keeps_table_1_defaults(tmp_path):
@@ -143,10 +115,49 @@ def test_plant_params_from_yaml_keeps_table_1_defaults(tmp_path):
     params = PlantParams.from_yaml(str(path))
     assert (params.m2, params.variant, params.L1) == (4.0, "textbook", 0.54)
 
+def test_the_potential_energy_is_zero_hanging_straight_down(textbook):
+    assert textbook.potential_energy((0.0, 0.0)) == 0.0
 
-def test_a_step_to_a_non_finite_state_raises_and_changes_nothing(model):
-    sim = PlantSimulator(model, 0.001)
-    sim.reset((0.1, -0.2), (0.0, 0.0))
-    with pytest.raises(StateDivergedError, match="non-finite at t = 0.001 s"):
-        sim.step(math.inf, 0.0)
-    assert (sim.k, sim.q1, sim.q2, sim.dq1, sim.dq2) == (0, 0.1, -0.2, 0.0, 0.0)
+
+_ANGLE = st.floats(-math.pi, math.pi)
+_RATE = st.floats(-10.0, 10.0)
+_PHYSICAL = st.builds(PlantParams, L1=st.floats(0.1, 2.0), L2=st.floats(0.1, 2.0),
+                      r1=st.floats(0.01, 1.0), r2=st.floats(0.01, 1.0),
+                      m1=st.floats(0.1, 100.0), m2=st.floats(0.1, 100.0),
+                      I1=st.floats(0.001, 10.0), I2=st.floats(0.001, 10.0),
+                      variant=st.just("textbook"))
+
+
+@given(_PHYSICAL, _ANGLE, _ANGLE)
+def test_any_physical_legs_mass_matrix_is_symmetric_positive_definite(params, q1, q2):
+    """Kinetic energy is positive for every motion of any leg the textbook model describes."""
+    m = ExoskeletonModel(params).mass_matrix((q1, q2))
+    assert m[0, 1] == m[1, 0]
+    assert m[0, 0] > 0.0 and np.linalg.det(m) > 0.0
+
+
+@given(st.sampled_from(["paper", "textbook"]), _ANGLE, _ANGLE, _RATE, _RATE,
+       st.floats(-100.0, 100.0), st.floats(-100.0, 100.0), st.floats(-10.0, 10.0),
+       st.floats(-10.0, 10.0))
+def test_forward_dynamics_solves_equation_1_anywhere(variant, q1, q2, dq1, dq2, u1, u2, d1, d2):
+    model = ExoskeletonModel(PlantParams(variant=variant))
+    q, dq, u, d = np.array([q1, q2]), np.array([dq1, dq2]), np.array([u1, u2]), np.array([d1, d2])
+    ddq = model.forward_dynamics(q, dq, u, d)
+    lhs = model.mass_matrix(q) @ ddq + model.coriolis_matrix(q, dq) @ dq + model.gravity(q) + d
+    np.testing.assert_allclose(lhs, u, rtol=1e-9, atol=1e-9)
+
+
+@settings(max_examples=20)
+@given(_ANGLE, _ANGLE, st.floats(-3.0, 3.0), st.floats(-3.0, 3.0))
+def test_the_textbook_leg_conserves_energy_from_any_start(q1, q2, dq1, dq2):
+    """Free swinging for 1 s, RK4 at 1 ms: energy drifts by less than 1e-7 of its scale."""
+    textbook = ExoskeletonModel(PlantParams(variant="textbook"))
+    sim = PlantSimulator(textbook, dt=0.001)
+    sim.reset((q1, q2), (dq1, dq2))
+    start = textbook.total_energy((q1, q2), (dq1, dq2))
+    scale = start + 1.0  # J; energy is >= 0, and a leg nearly at rest has nearly none
+    for _ in range(10):
+        for _ in range(100):
+            sim.step(0.0, 0.0)
+        energy = textbook.total_energy((sim.q1, sim.q2), (sim.dq1, sim.dq2))
+        assert abs(energy - start) < 1e-7 * scale

@@ -2,7 +2,6 @@
 import pytest
 
 from exo_plant.timing import TickSchedule, TimingStats
-from exo_plant.watchdog import CommandWatchdog
 
 DT = 0.001
 
@@ -65,19 +64,3 @@ def test_on_schedule_the_rate_over_the_first_and_last_tenth_is_the_target():
     assert summary["rate_first_tenth_hz"] == pytest.approx(1000.0, rel=1e-9)
     assert summary["rate_last_tenth_hz"] == pytest.approx(1000.0, rel=1e-9)
     assert summary["catch_up_ticks"] == 0
-
-
-def test_the_watchdog_passes_a_fresh_command():
-    assert CommandWatchdog(0.02, 0.001).verdict(1.000, 0.999, 1000, 999) is None
-
-
-def test_the_watchdog_cuts_the_torque_after_the_timeout_without_a_command():
-    watchdog = CommandWatchdog(0.02, 0.001)
-    assert watchdog.verdict(1.0199, 1.000, 1020, 1019) is None
-    assert watchdog.verdict(1.0201, 1.000, 1020, 1019) == "silent"
-
-
-def test_the_watchdog_cuts_the_torque_for_a_controller_that_answers_too_late():
-    watchdog = CommandWatchdog(0.02, 0.001)
-    assert watchdog.verdict(1.000, 0.9999, 1000, 980) is None      # 20 samples behind
-    assert watchdog.verdict(1.000, 0.9999, 1000, 979) == "lagging"

@@ -1,6 +1,12 @@
 import pytest
+from hypothesis import settings
 
 from exo_plant.model import ExoskeletonModel, PlantParams
+
+# Property tests: the same examples on every run (a result, and a mutation score, that can
+# be reproduced), and no per-example deadline (tests never assert wall-clock speed).
+settings.register_profile("exo", derandomize=True, deadline=None)
+settings.load_profile("exo")
 
 
 @pytest.fixture(params=["paper", "textbook"])

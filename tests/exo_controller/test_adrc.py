@@ -96,7 +96,8 @@ def test_switching_the_law_keeps_the_observer_state():
 
 def test_an_unknown_law_is_refused_and_the_running_law_continues():
     controller = AdrcController(AdrcGains(), "sm_adrc")
-    with pytest.raises(ParameterError, match="controller_type.*'pd_adrc', 'sm_adrc'"):
+    with pytest.raises(ParameterError, match="^controller_type: expected one of 'pd_adrc', "
+                                             "'sm_adrc', got 'pid'$"):
         controller.switch("pid")
     assert controller.controller_type == "sm_adrc"
 

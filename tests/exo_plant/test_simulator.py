@@ -45,6 +45,17 @@ def test_a_step_to_a_non_finite_state_raises_and_changes_nothing(model):
     assert (sim.k, sim.q1, sim.q2, sim.dq1, sim.dq2) == (0, 0.1, -0.2, 0.0, 0.0)
 
 
+
+def test_a_payload_acts_from_its_start_sample(model):
+    sim = PlantSimulator(model, 0.001, disturbance=Disturbance("payload", "hip", 0.002, 2.0))
+    sim.reset((0.5, -0.5), (0.0, 0.0))
+    active = []
+    for _ in range(4):
+        sim.step(0.0, 0.0)
+        active.append(sim.d1 != 0.0)
+    assert active == [False, False, True, True]
+    assert sim.d2 == 0.0
+
 def _payload_potential(joint, params, mass):
     """V of a point mass at the end of the joint's link, zero hanging straight down."""
     def potential(q1, q2):

@@ -14,10 +14,9 @@ The runs are deterministic floating-point arithmetic, so 1e-9 relative allows on
 legitimately change: the order of operations in a refactoring, or another libm's last bit.
 A change of model, observer, law, integration, disturbance or index shows far above it.
 """
-import functools
-
 import pytest
 
+from exo_common.stamps import JOINTS
 from exo_metrics.accumulator import INDICES
 from exo_sim.offline import run_offline
 from exo_sim.scenario import load_scenario
@@ -64,13 +63,18 @@ GOLDEN = {
 }
 
 
-@functools.cache
-def _joints(scenario: str, law: str) -> dict:
-    return run_offline(load_scenario(scenario), law).joints
+# A fixture, not a module-level cache, so that each test session (mutmut's per mutant too)
+# runs the engine again.
+@pytest.fixture(scope="module", params=sorted({(s, law) for s, law, _ in GOLDEN}),
+                ids="-".join)
+def run(request):
+    scenario, law = request.param
+    return scenario, law, run_offline(load_scenario(scenario), law).joints
 
 
-@pytest.mark.parametrize("scenario, law, joint", sorted(GOLDEN))
+@pytest.mark.parametrize("joint", JOINTS)
 @pytest.mark.parametrize("index", INDICES)
-def test_every_index_of_every_joint_equals_its_golden_value(scenario, law, joint, index):
+def test_every_index_of_every_joint_equals_its_golden_value(run, joint, index):
+    scenario, law, joints = run
     golden = GOLDEN[scenario, law, joint][INDICES.index(index)]
-    assert _joints(scenario, law)[joint][index] == pytest.approx(golden, rel=1e-9)
+    assert joints[joint][index] == pytest.approx(golden, rel=1e-9)

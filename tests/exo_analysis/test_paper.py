@@ -14,9 +14,10 @@ from exo_analysis.paper import DisturbanceEffect, Finding, RunSummary, verdicts
 from exo_sim.scenario import load_scenario
 from exo_trajectory.limits import JointLimits
 from exo_trajectory.profiles import CgaPaper
+from tests.cliutil import exo
 
 
-def _exo(*args, timeout=600):
+def _exo_subprocess(*args, timeout=600):
     return subprocess.run([sys.executable, "-m", "exo_cli", *args], capture_output=True,
                           text=True, timeout=timeout)
 
@@ -33,22 +34,25 @@ def _assert_a_valid_png(path):
 
 @pytest.fixture(scope="module")
 def report(tmp_path_factory):
-    """exo paper of 2.5 s runs, through a --params-file that sets a default (no number
-    changes)."""
+    """exo paper's twelve graph runs of 2.5 s, through a --params-file that sets a default
+    (no number changes): each test that uses them is marked ros."""
     out = tmp_path_factory.mktemp("paper")
     params = out.parent / f"{out.name}_params.yaml"
     params.write_text("exo_metrics:\n  ros__parameters: {publish_period: 0.1}\n")
-    result = _exo("paper", "--out", str(out), "--duration", "2.5", "--params-file", str(params))
+    result = _exo_subprocess("paper", "--out", str(out), "--duration", "2.5",
+                             "--params-file", str(params))
     assert result.returncode == 0, result.stderr
     return out, result.stdout
 
 
+@pytest.mark.ros
 def test_the_report_names_the_params_file_its_runs_had(report):
     out, _ = report
     header = (out / "report.md").read_text().splitlines()[2]
     assert header.endswith(f"then `{out.parent / f'{out.name}_params.yaml'}`.")
 
 
+@pytest.mark.ros
 def test_one_progress_line_per_run_and_the_report_path_last(report):
     out, stdout = report
     lines = stdout.strip().splitlines()
@@ -56,6 +60,7 @@ def test_one_progress_line_per_run_and_the_report_path_last(report):
     assert lines[-1] == f"report: {out / 'report.md'}"
 
 
+@pytest.mark.ros
 def test_every_table_cell_is_the_runs_metrics_json_or_the_papers(report):
     out, _ = report
     text = (out / "report.md").read_text()
@@ -80,6 +85,7 @@ def test_every_table_cell_is_the_runs_metrics_json_or_the_papers(report):
 
 @pytest.mark.parametrize("section, scenarios", [
     ("## The paper's claims", paper.PAPER), ("## Our extension", paper.STRIDE)])
+@pytest.mark.ros
 def test_the_numbers_of_the_verdicts_are_the_runs_metrics_json(report, section, scenarios):
     out, _ = report
     text = (out / "report.md").read_text()
@@ -101,6 +107,7 @@ def test_the_numbers_of_the_verdicts_are_the_runs_metrics_json(report, section, 
             assert f"{scenario} {paper.LAW_NAMES[law]}: hip {hip:.4g}, knee {knee:.4g}" in row(4)
 
 
+@pytest.mark.ros
 def test_the_largest_errors_are_those_of_the_runs(report):
     out, _ = report
     text = (out / "report.md").read_text()
@@ -114,6 +121,7 @@ def test_the_largest_errors_are_those_of_the_runs(report):
                 assert whole_run == f"{document[joint]['max_abs_error']:.4g}", (scenario, law)
 
 
+@pytest.mark.ros
 def test_every_figure_is_a_png_and_linked_from_the_report(report):
     out, _ = report
     text = (out / "report.md").read_text()
@@ -128,6 +136,7 @@ def test_every_figure_is_a_png_and_linked_from_the_report(report):
         assert f"figures/effect_{scenario}.png" in text
 
 
+@pytest.mark.ros
 def test_every_run_left_a_bag_and_metrics_json(report):
     out, _ = report
     for scenario in (*paper.PAPER.scenarios, *paper.STRIDE.scenarios):
@@ -136,18 +145,20 @@ def test_every_run_left_a_bag_and_metrics_json(report):
             assert (out / "runs" / f"{scenario}_{law}" / "metrics.json").is_file()
 
 
+@pytest.mark.ros
 def test_the_report_regenerates_from_the_bags_alone(report):
     out, _ = report
     before = (out / "report.md").read_text().split("\n", 3)[3]  # past the timestamp line
-    result = _exo("paper", "--out", str(out), "--from-bags", timeout=300)
+    result = _exo_subprocess("paper", "--out", str(out), "--from-bags", timeout=300)
     assert result.returncode == 0, result.stderr
     assert (out / "report.md").read_text().split("\n", 3)[3] == before
 
 
+@pytest.mark.ros
 def test_exo_plot_draws_the_figures_of_one_bag_beside_it(report):
     out, _ = report
     bag = out / "bags" / "paper_hip_disturbance_sm_adrc"
-    result = _exo("plot", str(bag), timeout=120)
+    result = _exo_subprocess("plot", str(bag), timeout=120)
     assert result.returncode == 0, result.stderr
     figures = bag.parent / f"{bag.name}_figures"
     names = sorted(p.name for p in figures.glob("*.png"))
@@ -160,12 +171,13 @@ def test_exo_plot_draws_the_figures_of_one_bag_beside_it(report):
 @pytest.mark.parametrize("args, named", [(("--from-bags", "--duration", "3"), "--from-bags"),
                                          (("--study", "--duration", "3"), "give --out DIR")])
 def test_a_combination_that_would_mislead_is_refused_in_one_line(args, named):
-    result = _exo("paper", *args, timeout=60)
+    result = exo("paper", *args)
     assert result.returncode == 2 and result.stdout == ""
     assert result.stderr.startswith("exo: error: ") and result.stderr.count("\n") == 1
     assert named in result.stderr
 
 
+@pytest.mark.ros
 def test_the_report_decides_the_range_of_motion_from_the_limits(report):
     out, _ = report
     limits = load_scenario("paper_nominal").trajectory.limits

@@ -197,10 +197,13 @@ class PlantNode(Node):
                     change = rules.step(now)
                 except StateDivergedError as err:
                     raise self._stop(str(err)) from None
-                if change != stepping.KEPT:  # logged on a change only, never per tick
-                    log = self.get_logger()
-                    (log.info if change == stepping.RESTORED else log.warning)(
-                        rules.describe(change))
+                # logged on a change only, never per tick; one call site per severity
+                # (rclpy refuses a second severity at a call site, and the sample would
+                # go unpublished)
+                if change == stepping.RESTORED:
+                    self.get_logger().info(rules.describe(change))
+                elif change != stepping.KEPT:
+                    self.get_logger().warning(rules.describe(change))
                 if rules.finished:
                     self._finish()
                     return

@@ -190,3 +190,6 @@ def test_the_watchdog_releases_on_a_fresh_command_and_catches_a_lagging_one(grap
         ticks = plant.timing.watchdog_ticks
         assert graph.spin_until(lambda: plant.timing.watchdog_ticks > ticks + 10, timeout=2.0)
         assert plant.rules.applied == (0.0, 0.0)  # never the 9 N m meant for a state long gone
+        # torque off, restored and off again were logged without a failing tick (a failed
+        # tick integrates a sample it never publishes)
+        assert plant.hot_path.handler_errors == 0

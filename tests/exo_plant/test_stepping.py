@@ -254,3 +254,45 @@ def test_the_last_realtime_sample_ends_the_run():
     assert rules.finished and rules.sim.k == 3
     assert rules.command(3, TORQUE, ORIGIN + 0.0053) == stepping.IGNORED
     assert rules.due(ORIGIN + 0.0062) == 0  # a wake-up after the end steps nothing
+
+
+def test_give_up_and_resend_wait_strictly_longer_than_their_periods():
+    """Exactly command_timeout (resend_period) after the wait began is not yet too long."""
+    rules = _lockstep()
+    rules.command(0, TORQUE, 1.0)  # waiting for sample 1 from 1.0
+    assert rules.watch(1.0 + 0.25, 0.25, TIMEOUT) == stepping.IGNORED
+    assert rules.watch(1.0 + 0.5, 0.5, 0.5) == stepping.IGNORED  # neither resend nor give up
+    assert rules.watch(1.0 + 0.5 + 1e-9, 0.5, 0.5) == stepping.GIVE_UP
+
+
+def test_a_resumed_plant_is_no_longer_held():
+    rules = _lockstep(hold_index=1)
+    assert rules.command(0, TORQUE, 0.0) == stepping.HOLD
+    assert rules.resume(1.0) and not rules.held
+    assert rules.watch(1.0 + RESEND + 0.01, RESEND, TIMEOUT) == stepping.RESEND  # waits again
+    assert not rules.resume(2.0)  # a second resume: not holding
+
+
+def test_a_stopped_run_is_not_running_and_a_held_one_is_released():
+    rules = _lockstep(hold_index=1)
+    rules.command(0, TORQUE, 0.0)
+    rules.stop()
+    assert (rules.running, rules.finished, rules.held) == (False, True, False)
+    assert rules.watch(100.0, RESEND, TIMEOUT) == stepping.IGNORED
+
+
+def test_realtime_ticks_without_the_command_for_the_last_sample_are_counted_stale():
+    rules = _realtime()  # sample 1 stepped without a command: stale
+    rules.command(1, TORQUE, ORIGIN + 0.0013)
+    _wake(rules, ORIGIN + 0.0022)  # sample 2, the command for sample 1 there: fresh
+    _wake(rules, ORIGIN + 0.0032)  # sample 3, no command for sample 2: stale
+    summary = rules.timing.summary("realtime", DT)
+    assert (summary["ticks"], summary["stale_command_ticks"]) == (3, 2)
+
+
+def test_a_stopped_realtime_run_steps_nothing_more():
+    rules = _realtime()
+    rules.stop()
+    assert (rules.running, rules.finished) == (False, True)
+    assert rules.due(ORIGIN + 0.01) == 0
+    assert rules.command(1, TORQUE, ORIGIN + 0.01) == stepping.IGNORED

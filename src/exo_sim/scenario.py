@@ -57,7 +57,19 @@ DEFAULTS_FILE = "exo_defaults.yaml"
 
 
 class _UniqueKeyLoader(yaml.SafeLoader):
-    """A YAML loader that refuses a key given twice in one mapping (PyYAML keeps the last)."""
+    """A YAML loader that reads a parameter file as ROS 2 does, or refuses it: a key given
+    twice in one mapping (PyYAML keeps the last), anchors and aliases (rcl refuses them)
+    and explicit tags such as ``!!float 1`` (rcl reads the value, not the tag)."""
+
+    def compose_node(self, parent, index):
+        event = self.peek_event()
+        if isinstance(event, yaml.AliasEvent) or getattr(event, "anchor", None):
+            raise yaml.composer.ComposerError(
+                None, None, "anchors and aliases are not read by ROS 2", event.start_mark)
+        if getattr(event, "tag", None) not in (None, "!"):
+            raise yaml.composer.ComposerError(
+                None, None, f"explicit tag {event.tag} is not read by ROS 2", event.start_mark)
+        return super().compose_node(parent, index)
 
 
 def _unique_mapping(loader, node, deep=False):
@@ -102,7 +114,7 @@ def list_scenarios(directory: Path | None = None) -> list[str]:
 def describe(name: str, directory: Path | None = None) -> str:
     """The ``# description:`` line of a scenario file, or ''."""
     path = (directory or config_dir()) / "scenarios" / f"{name}.yaml"
-    for line in path.read_text(encoding="utf-8").splitlines():
+    for line in path.read_text(encoding="utf-8", errors="replace").splitlines():
         if line.startswith("# description:"):
             return line.removeprefix("# description:").strip()
     return ""
@@ -125,6 +137,8 @@ def read_parameter_file(path: Path) -> dict[str, dict[str, object]]:
         text = path.read_text(encoding="utf-8")
     except OSError as err:
         raise ScenarioError(f"{path}: cannot read: {err.strerror}") from None
+    except UnicodeDecodeError as err:
+        raise ScenarioError(f"{path}: not UTF-8 text (byte {err.start})") from None
     try:
         tree = yaml.load(text, Loader=_UniqueKeyLoader)
     except yaml.YAMLError as err:
@@ -146,9 +160,8 @@ def read_parameter_file(path: Path) -> dict[str, dict[str, object]]:
                 or not isinstance(body["ros__parameters"], dict):
             raise ScenarioError(f"{path}: {node}: expected exactly one key, "
                                 "'ros__parameters', holding a mapping")
-        flat: dict[str, object] = {}
-        _flatten("", body["ros__parameters"], flat, path)
-        nodes[node_name] = flat
+        # `exo_plant` and `/exo_plant` name one node: their sections merge, as in rcl
+        _flatten("", body["ros__parameters"], nodes.setdefault(node_name, {}), path)
     return nodes
 
 

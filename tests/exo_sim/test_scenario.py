@@ -39,12 +39,53 @@ def test_every_value_of_the_defaults_file_is_its_schema_default(defaults_file):
     assert differing == []
 
 
+_NODE_CLASSES = {"exo_plant": ("exo_plant.node", "PlantNode"),
+                 "exo_trajectory": ("exo_trajectory.node", "TrajectoryNode"),
+                 "exo_controller": ("exo_controller.node", "ControllerNode"),
+                 "exo_metrics": ("exo_metrics.node", "MetricsNode")}
+
+
+@pytest.mark.ros
 @pytest.mark.parametrize("node", NODE_SPECS)
 def test_a_node_started_without_a_parameter_file_runs_what_the_defaults_file_says(
-        node, defaults_file):
-    """A node declares its parameters with the schema's defaults (exo_common.ros)."""
-    specs = NODE_SPECS[node]
-    assert resolve(specs, {}) == resolve(specs, defaults_file[node], strict=True)
+        node, defaults_file, graph):
+    import importlib
+
+    module, name = _NODE_CLASSES[node]
+    started = getattr(importlib.import_module(module), name)(context=graph.context)
+    try:
+        declared = {spec.name: started.get_parameter(spec.name).value
+                    for spec in NODE_SPECS[node]}
+    finally:
+        started.destroy_node()
+    expected = resolve(NODE_SPECS[node], defaults_file[node], strict=True)
+    assert {k: list(v) if isinstance(v, (list, tuple)) or hasattr(v, "tolist") else v
+            for k, v in declared.items()} == expected
+
+
+@pytest.mark.parametrize("text, line", [
+    ("exo_controller:\n  ros__parameters:\n    pd: {kp: &k [1.0, 1.0], kd: *k}\n", 3),
+    ("exo_plant:\n  ros__parameters:\n    clock_period: !!float 1\n", 3),
+])
+def test_what_ros_2_reads_otherwise_is_refused_naming_the_line(tmp_path, text, line):
+    """rcl refuses anchors and aliases and ignores tags: offline and graph would differ."""
+    path = _params_file(tmp_path, text)
+    with pytest.raises(ScenarioError, match=f"^{path}: line {line}, .* not read by ROS 2$"):
+        load_scenario("paper_nominal", params_files=(path,))
+
+
+def test_a_file_that_is_not_utf8_is_refused_naming_it(tmp_path):
+    path = tmp_path / "latin1.yaml"
+    path.write_bytes("# caf\xe9\n".encode("latin-1"))
+    with pytest.raises(ScenarioError, match=f"^{path}: not UTF-8 text"):
+        load_scenario("paper_nominal", params_files=(path,))
+
+
+def test_two_sections_of_one_node_merge_as_in_rcl(tmp_path):
+    path = _params_file(tmp_path, "exo_plant:\n  ros__parameters: {clock_period: 0.05}\n"
+                                  "/exo_plant:\n  ros__parameters: {command_timeout: 0.05}\n")
+    plant = load_scenario("paper_nominal", params_files=(path,)).parameters["exo_plant"]
+    assert (plant["clock_period"], plant["command_timeout"]) == (0.05, 0.05)
 
 
 def test_the_cores_dataclasses_default_to_the_defaults_file(defaults_file):

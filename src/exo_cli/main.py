@@ -184,8 +184,21 @@ def _print_events(document: dict) -> None:
               "samples")
 
 
+def _output_folder(out: Path) -> Path:
+    """``out``, made if need be, before a run: a path that cannot be a folder is the user's
+    mistake, said before the run rather than after it."""
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        raise UsageError(f"--out {out}: cannot be used as a folder: "
+                         f"{err.strerror or err}") from None
+    return out
+
+
 def _offline(args) -> int:
     scenario = _load(args)
+    law = args.controller or scenario.controller.controller_type
+    out = _output_folder(args.out or Path("results") / "offline" / f"{scenario.name}_{law}")
     try:
         result = run_offline(scenario, args.controller, None, tuple(args.switch),
                              progress=_print_progress if sys.stderr.isatty() else None)
@@ -194,7 +207,6 @@ def _offline(args) -> int:
         return RUN_FAILED
     if sys.stderr.isatty():
         print(file=sys.stderr)
-    out = args.out or Path("results") / "offline" / f"{scenario.name}_{result.controller}"
     document = result.as_json("offline")
     path = write_metrics_json(out, document)
     print(f"{scenario.name}  {result.controller}  offline  {result.duration:.3f} s  "
@@ -212,7 +224,7 @@ def _run(args) -> int:
     law = args.controller or scenario.controller.controller_type
     if args.bag is not None and args.bag.exists():
         raise UsageError(f"--bag {args.bag}: already exists; choose a new directory")
-    out = args.out or Path("results") / "run" / f"{scenario.name}_{law}_{args.mode}"
+    out = _output_folder(args.out or Path("results") / "run" / f"{scenario.name}_{law}_{args.mode}")
     request = RunRequest(scenario, law, args.mode, None, tuple(args.switch), args.bag, out,
                          args.rt_priority)
     tty = sys.stderr.isatty()

@@ -84,6 +84,17 @@ def test_a_switch_after_the_run_is_a_usage_error(capsys):
     assert lines[0].startswith("exo: error: --switch 0.7=sm_adrc: after the run's last sample")
 
 
+def test_an_out_that_cannot_be_a_folder_is_a_usage_error_before_the_run(capsys, tmp_path,
+                                                                        monkeypatch):
+    monkeypatch.setattr(cli, "run_offline", lambda *a, **k: pytest.fail("the run started"))
+    taken = tmp_path / "a_file"
+    taken.write_text("")
+    status, lines = _main(capsys, ["offline", "--scenario", "paper_nominal", "--out",
+                                   str(taken / "out")])
+    assert status == 2 and len(lines) == 1
+    assert lines[0].startswith(f"exo: error: --out {taken / 'out'}: cannot be used as a folder")
+
+
 def test_argparse_errors_exit_2():
     with pytest.raises(SystemExit) as stop:
         cli.main(["offline", "--scenario", "paper_nominal", "--duration", "soon"])

@@ -9,6 +9,7 @@ from __future__ import annotations
 import contextlib
 import json
 import math
+import struct
 from pathlib import Path
 
 import yaml
@@ -88,7 +89,29 @@ def reading(path: Path):
     try:
         yield
     except (ReaderError, SerdeError, yaml.YAMLError) as err:
-        raise BagError(f"{path}: cannot read the bag: {err}") from None
+        raise BagError(f"{path}: cannot read the bag: {_first_line(err)}") from None
+
+
+@contextlib.contextmanager
+def open_reader(path: Path):
+    """A rosbags Reader of ``path``, open in the block. A damaged storage file can make
+    rosbags fail in its own decoding while it opens (UnicodeDecodeError, struct.error):
+    that is a damaged bag too, one BagError line; the same errors later, in our code, keep
+    their traceback."""
+    reader = Reader(path)
+    try:
+        reader.open()
+    except (UnicodeDecodeError, struct.error) as err:
+        raise BagError(f"{path}: cannot read the bag: damaged storage ({err})") from None
+    try:
+        yield reader
+    finally:
+        reader.close()
+
+
+def _first_line(err: Exception) -> str:
+    text = str(err).strip()
+    return text.splitlines()[0] if text else type(err).__name__
 
 
 def bag_metrics(path: Path) -> dict:
@@ -99,7 +122,7 @@ def bag_metrics(path: Path) -> dict:
 
 def _bag_metrics(path: Path) -> dict:
     typestore = get_typestore(Stores.ROS2_JAZZY)
-    with Reader(path) as reader:
+    with open_reader(path) as reader:
         topics = {c.topic for c in reader.connections}
         for needed in ("/joint_states", "/exo/reference"):
             if needed not in topics:

@@ -15,7 +15,6 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from rosbags.rosbag2 import Reader
 from rosbags.typesys import Stores, get_typestore
 
 from exo_common.guard import MessageGuard
@@ -24,7 +23,14 @@ from exo_controller.adrc import AdrcController, ControllerConfig
 from exo_plant.simulator import Disturbance, PlantConfig
 from exo_trajectory.buffer import MalformedReference, reference_samples
 
-from .bag import BagError, custom_data, reading, recorded_dt, recorded_parameters
+from .bag import (
+    BagError,
+    custom_data,
+    open_reader,
+    reading,
+    recorded_dt,
+    recorded_parameters,
+)
 
 STARTUP_WINDOW = 0.5  # s from the start: the start-up transient the paper speaks of
 
@@ -93,7 +99,7 @@ def _read_series(path: Path) -> RunSeries:
     guards = {"/joint_states": MessageGuard(dt_ns, need_position=True, need_effort=True),
               "/joint_command": MessageGuard(dt_ns, need_position=False, need_effort=True),
               "/exo/eso": MessageGuard(dt_ns, need_position=True, need_effort=True)}
-    with Reader(path) as reader:
+    with open_reader(path) as reader:
         for connection, _, data in reader.messages():
             topic = connection.topic
             if topic in guards:

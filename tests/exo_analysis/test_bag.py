@@ -131,3 +131,28 @@ def test_a_bug_while_reading_the_series_keeps_its_own_exception(tmp_path, monkey
     with pytest.raises(type(error)) as caught:
         read_series(path)
     assert not isinstance(caught.value, BagError)
+
+
+@pytest.mark.parametrize("read", [bag_metrics, read_series])
+@pytest.mark.parametrize("failure", [UnicodeDecodeError("utf-8", b"\xff", 0, 1, "invalid"),
+                                     __import__("struct").error("unpack requires 8 bytes")])
+def test_a_storage_file_that_rosbags_cannot_decode_while_opening_is_one_bag_error(
+        tmp_path, monkeypatch, read, failure):
+    """rosbags decodes an MCAP's records while it opens; damaged bytes can fail there."""
+    path = _write_bag(tmp_path / "bag")
+
+    def damaged(self):
+        raise failure
+
+    monkeypatch.setattr(bag_module.Reader, "open", damaged)
+    with pytest.raises(BagError, match="cannot read the bag: damaged storage") as caught:
+        read(path)
+    assert "\n" not in str(caught.value)
+
+
+def test_a_malformed_metadata_file_is_one_line(tmp_path):
+    path = _write_bag(tmp_path / "bag")
+    (path / "metadata.yaml").write_text("rosbag2_bagfile_information:\n  version: [9\n")
+    with pytest.raises(BagError) as caught:
+        bag_metrics(path)
+    assert "\n" not in str(caught.value) and str(caught.value).startswith(f"{path}: ")

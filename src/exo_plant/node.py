@@ -104,6 +104,7 @@ class PlantNode(Node):
                     "waiting for the first /exo/reference sample (initial_state: reference)")
             else:
                 response.success, response.message = True, self._start()
+                self.get_logger().info(f"started: {response.message}")
         return response
 
     def _start(self) -> str:

@@ -270,13 +270,16 @@ def _start_exo_run(tmp_path, *extra, env=None):
          "--duration", "60", "--out", str(tmp_path / "out"), *extra],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env,
         preexec_fn=_sigint_as_in_a_terminal)
+    plant_log = tmp_path / "out" / "logs" / "exo_plant.log"
     deadline = time.monotonic() + 60
-    while time.monotonic() < deadline:  # until all four nodes run and the plant has started
-        logs = list((tmp_path / "out" / "logs").glob("*.log"))
-        if len(_children_of(tmp_path / "out")) >= 4 and len(logs) == 4:
+    while time.monotonic() < deadline:  # until the plant has started the run (it logs it)
+        if plant_log.is_file() and "] [exo_plant]: started: " in plant_log.read_text():
             break
-        time.sleep(0.2)
-    time.sleep(2.0)
+        assert process.poll() is None, process.communicate()
+        time.sleep(0.1)
+    else:
+        pytest.fail("exo run did not start its run within 60 s")
+    time.sleep(1.0)  # a second of samples
     return process
 
 

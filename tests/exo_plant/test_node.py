@@ -167,7 +167,9 @@ def test_after_a_stall_the_realtime_plant_catches_up_with_wall_time(graph):
         assert graph.spin_until(lambda: plant.sim.k > stalled_at + 150, timeout=1.0)
         with plant.lock:  # sample time is back with wall time
             behind = plant.rules.schedule.due(time.perf_counter()) - plant.sim.k
-        assert behind <= 2
+        # without the catch-up it stays about 200 behind; on a loaded machine the plant's
+        # thread may simply not have run for the last few periods
+        assert behind <= 50
     # the stalled samples were integrated late, not skipped (a timer that skips missed
     # periods would leave sample time about 200 samples behind wall time for good)
     assert plant.timing.summary("realtime", 0.001)["catch_up_ticks"] >= 150

@@ -5,6 +5,7 @@ in (no index is reached) but not its editable install, so the installed copy is 
 """
 import json
 import os
+import shutil
 import subprocess
 import sys
 import sysconfig
@@ -122,13 +123,17 @@ def test_exo_run_from_another_folder(installed, tmp_path):
 
 @pytest.mark.parametrize("package, data, command", [
     ("exo_config", "exo_defaults.yaml", ["scenarios"]),
+    ("exo_config", "scenarios", ["offline", "--scenario", "paper_nominal"]),
     ("exo_bringup", "fastdds.xml", ["run", "--scenario", "paper_nominal"]),
 ])
 def test_a_data_file_missing_from_the_installed_package_is_named_in_one_line(
         wheel, tmp_path, package, data, command):
     root = _install(tmp_path / "venv", wheel)
     missing = root / OURS.relative_to(sys.prefix) / package / data
-    missing.unlink()
+    if missing.is_dir():
+        shutil.rmtree(missing)
+    else:
+        missing.unlink()
     result = _exo(root, tmp_path, *command)
     assert result.returncode == 1
     assert result.stderr.strip().splitlines() == [

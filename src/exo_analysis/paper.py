@@ -24,7 +24,7 @@ from exo_common.stamps import JOINTS
 from exo_sim.results import write_metrics_json
 from exo_sim.scenario import load_scenario
 from exo_trajectory.limits import check_limits
-from exo_trajectory.profiles import CgaPaper, CgaStride
+from exo_trajectory.profiles import CgaPaper
 
 from . import plots
 from .bag import NotABag, bag_metrics
@@ -41,6 +41,7 @@ from .series import (
 PAPER_TABLES = package_file("exo_analysis", "data/paper_tables.json")
 LAWS = ("pd_adrc", "sm_adrc")
 PAPER_RUN = 8.0           # s, the length of the paper's runs (its CGA fit spans 0-8 s)
+RANGE_SAMPLE_PERIOD = 0.001  # s: the report's ranges of motion are sampled at 1 ms, as it says
 RESPONSE_WINDOW = 0.5     # s after a disturbance's onset over which its effect is measured
 TABLE_INDICES = ("rmse", "iae", "ise", "iau")
 
@@ -242,7 +243,7 @@ def identity_deviation(results) -> float:
 
 def range_statement(name: str, profile, limits) -> str:
     """Whether ``profile`` stays within ``limits`` over the paper's 8 s, with the numbers."""
-    found = check_limits(profile, limits, PAPER_RUN)
+    found = check_limits(profile, limits, PAPER_RUN, RANGE_SAMPLE_PERIOD)
     positions = [f"{v.joint} {'below' if v.limit == 'position_min' else 'above'} "
                  f"{math.degrees(v.bound):.0f} deg for {v.duration:.2f} s (worst "
                  f"{math.degrees(v.worst_value):.1f} deg at t = {v.worst_time:.2f} s)"
@@ -407,7 +408,8 @@ def _largest_errors(series, results) -> list[str]:
 
 
 def _range_line(name, profile) -> str:
-    samples = profile.sample_many(np.arange(int(round(PAPER_RUN / 0.001))) * 0.001)
+    samples = profile.sample_many(
+        np.arange(int(round(PAPER_RUN / RANGE_SAMPLE_PERIOD))) * RANGE_SAMPLE_PERIOD)
     hip, knee = np.degrees(samples[:, 0]), np.degrees(samples[:, 3])
     return (f"| {name} | {hip.min():.1f} .. {hip.max():.1f} | {knee.min():.1f} .. "
             f"{knee.max():.1f} | {np.abs(samples[:, 1]).max():.2f} | "
@@ -502,6 +504,7 @@ def write_report(out: Path, results, series, tables, limits,
                  else ". ")
               + f"Ours: over our {runs} runs and both joints, RMSE² · T (T = N dt of the run) "
               f"differs from ISE by at most {identity_deviation(results):.1e} of ISE.", ""]
+    stride = load_scenario(STRIDE.scenarios[0]).trajectory.make_profile()  # as the runs had it
     lines += ["## A reference a human knee can follow", "",
               f"Both profiles over {PAPER_RUN:g} s (1 ms samples) against the limits the "
               f"checks use (hip {np.degrees(limits.position_min[0]):.0f} .. "
@@ -510,12 +513,12 @@ def write_report(out: Path, results, series, tables, limits,
               f"{np.degrees(limits.position_max[1]):.0f} deg, speeds up to "
               f"{limits.velocity_max[0]:g} / {limits.velocity_max[1]:g} rad/s):", "",
               "- " + range_statement("The literal fit `cga_paper`", CgaPaper(), limits),
-              "- " + range_statement("The stride `cga_stride` (0-2 s repeated)", CgaStride(),
+              "- " + range_statement("The stride `cga_stride` (0-2 s repeated)", stride,
                                      limits), "",
               "| profile | hip range (deg) | knee range (deg) | max hip speed (rad/s) | "
               "max knee speed (rad/s) |", "|---|---|---|---:|---:|",
               _range_line("cga_paper (literal)", CgaPaper()),
-              _range_line("cga_stride (0-2 s repeated)", CgaStride()), "",
+              _range_line("cga_stride (0-2 s repeated)", stride), "",
               "Both controllers on the physiological stride (`stride_*` scenarios):", ""]
     lines += _ours_table(STRIDE.scenarios, results)
     lines += ["## Our extension: the paper's claims checked on the stride", "",

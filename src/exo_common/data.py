@@ -26,4 +26,7 @@ def package_file(package: str, relative: str) -> Path:
 def config_dir() -> Path:
     """``$EXO_CONFIG_DIR``, else the shipped parameter files (config/ of the checkout)."""
     env = os.environ.get(CONFIG_DIR_ENV)
-    return Path(env) if env else package_file("exo_config", "exo_defaults.yaml").parent
+    if env:
+        return Path(env)
+    package_file("exo_config", "scenarios")  # an installation without them is incomplete
+    return package_file("exo_config", "exo_defaults.yaml").parent

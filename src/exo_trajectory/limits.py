@@ -55,8 +55,7 @@ class Violation:
                 f"{self.excess:.4g} {unit} beyond")
 
 
-def check_limits(profile, limits: JointLimits, duration: float,
-                 dt: float = 0.001) -> list[Violation]:
+def check_limits(profile, limits: JointLimits, duration: float, dt: float) -> list[Violation]:
     """Every limit the profile leaves on [0, duration), sampled every dt."""
     return sampled_limit_violations(
         profile.sample_many(np.arange(int(round(duration / dt))) * dt), limits, dt)

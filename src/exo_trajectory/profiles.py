@@ -83,7 +83,7 @@ class CgaStride:
 
     name = "cga_stride"
 
-    def __init__(self, period: float = 2.0, blend: float = 0.5):
+    def __init__(self, period: float, blend: float):
         if not (period > 0.0 and math.isfinite(period)):
             raise ParameterError("stride.period", f"expected a number > 0, got {period!r}")
         if not (0.0 < blend <= period):
@@ -127,7 +127,7 @@ class CgaStride:
                 ka + x * (6 * k3 + x * (12 * k4 + 20 * x * k5)))
 
 
-def make_profile(name: str, period: float = 2.0, blend: float = 0.5):
+def make_profile(name: str, period: float, blend: float):
     """The profile called ``name`` (one of :data:`PROFILES`)."""
     if name == "cga_paper":
         return CgaPaper()

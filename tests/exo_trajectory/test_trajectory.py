@@ -14,7 +14,7 @@ H = 1e-5
 DEFAULT_LIMITS = TrajectoryConfig.from_params({}).limits
 
 
-@pytest.mark.parametrize("profile", [CgaPaper(), CgaStride()], ids=lambda p: p.name)
+@pytest.mark.parametrize("profile", [CgaPaper(), CgaStride(2.0, 0.5)], ids=lambda p: p.name)
 @pytest.mark.parametrize("t", [0.1, 0.77, 1.3, 1.8, 2.9, 5.55, 7.9])
 def test_analytic_derivatives_equal_central_differences(profile, t):
     up, down, mid = profile.sample(t + H), profile.sample(t - H), profile.sample(t)
@@ -27,7 +27,7 @@ def test_analytic_derivatives_equal_central_differences(profile, t):
 
 @pytest.mark.parametrize("wrap", [2.0, 4.0, 6.0])
 def test_stride_is_continuous_to_the_second_derivative_at_the_wrap(wrap):
-    stride = CgaStride()
+    stride = CgaStride(2.0, 0.5)
     before, after = stride.sample(wrap - 1e-9), stride.sample(wrap + 1e-9)
     for i in range(6):
         # value, velocity and acceleration jumps are all at the 1e-9 s scale
@@ -47,7 +47,8 @@ def test_stride_refuses_a_blend_longer_than_its_period():
 
 
 def test_limits_check_finds_the_literal_profiles_knee_excursion():
-    violations = {(v.joint, v.limit): v for v in check_limits(CgaPaper(), DEFAULT_LIMITS, 8.0)}
+    found = check_limits(CgaPaper(), DEFAULT_LIMITS, 8.0, 0.001)
+    violations = {(v.joint, v.limit): v for v in found}
     high = violations[("knee", "position_max")]
     assert math.degrees(high.worst_value) == pytest.approx(193.1, abs=0.1)
     assert high.excess == pytest.approx(high.worst_value - DEFAULT_LIMITS.position_max[1])
@@ -58,12 +59,12 @@ def test_limits_check_finds_the_literal_profiles_knee_excursion():
 
 
 def test_limits_check_passes_the_physiological_stride():
-    assert check_limits(CgaStride(), DEFAULT_LIMITS, 8.0) == []
+    assert check_limits(CgaStride(2.0, 0.5), DEFAULT_LIMITS, 8.0, 0.001) == []
 
 
 def test_limits_check_reports_where_a_tight_limit_is_first_left():
     tight = JointLimits((-1.0, -2.0), (0.5, 1.0), (10.0, 20.0))
-    (violation,) = check_limits(CgaPaper(), tight, 2.0)
+    (violation,) = check_limits(CgaPaper(), tight, 2.0, 0.001)
     hip = [CgaPaper().sample(k * 0.001)[0] for k in range(2000)]
     first = next(k for k, x in enumerate(hip) if x > 0.5) * 0.001
     assert (violation.joint, violation.limit) == ("hip", "position_max")
@@ -80,7 +81,7 @@ def test_every_trajectory_parameter_has_a_description():
     assert all(spec.description for spec in TRAJECTORY_PARAM_SPECS)
 
 
-@pytest.mark.parametrize("profile", [CgaPaper(), CgaStride()], ids=lambda p: p.name)
+@pytest.mark.parametrize("profile", [CgaPaper(), CgaStride(2.0, 0.5)], ids=lambda p: p.name)
 def test_sampling_many_times_at_once_equals_sampling_each(profile):
     import numpy as np
 

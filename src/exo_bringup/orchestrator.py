@@ -154,9 +154,15 @@ class _StopSignals:
             raise KeyboardInterrupt(self.received)
 
     def _restore(self) -> None:
-        for signum, handler in self._saved.items():
-            signal.signal(signum, handler)
-        self._saved = {}
+        # both signals held meanwhile: one arriving between the two restores would raise
+        # under the first restored handler and leave the other one on _record
+        held = signal.pthread_sigmask(signal.SIG_BLOCK, self.SIGNALS)
+        try:
+            for signum, handler in self._saved.items():
+                signal.signal(signum, handler)
+            self._saved = {}
+        finally:
+            signal.pthread_sigmask(signal.SIG_SETMASK, held)
 
     def __exit__(self, exc_type, _exc, _tb) -> None:
         self._restore()

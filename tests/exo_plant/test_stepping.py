@@ -296,3 +296,18 @@ def test_a_stopped_realtime_run_steps_nothing_more():
     assert (rules.running, rules.finished) == (False, True)
     assert rules.due(ORIGIN + 0.01) == 0
     assert rules.command(1, TORQUE, ORIGIN + 0.01) == stepping.IGNORED
+
+
+def test_new_lockstep_rules_hold_nowhere_and_have_not_run():
+    rules = LockstepRules(_sim(), 10)
+    assert (rules.running, rules.finished, rules.held, rules.hold_index) == (False, False,
+                                                                            False, -1)
+    rules.start(0.0)
+    assert [rules.command(k, TORQUE, 0.0) for k in range(3)] == [stepping.PUBLISH] * 3
+
+
+def test_falling_behind_says_by_how_much_and_why_it_may_be():
+    rules = _realtime()
+    rules.due(FIRST_TICK + stepping.MAX_LAG_S + DT)
+    assert rules.reason == ("the plant fell 1.001 s behind its realtime schedule at "
+                            "t = 0.001 s (more than 1 s: was the process stopped?)")

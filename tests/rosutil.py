@@ -11,7 +11,7 @@ from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
 from exo_bringup.domain import lease_domain
-from exo_bringup.orchestrator import environment, ros_environment
+from exo_bringup.environment import environment, ros_environment
 from exo_common.cdr import JointStateEncoder, decode_joint_state
 from exo_common.ros import REPORT_QOS
 

@@ -118,7 +118,7 @@ def measure(seconds: float, loop: str = "hot_path", warmup: float = 0.5,
     from sensor_msgs.msg import JointState
 
     from exo_bringup.domain import lease_domain
-    from exo_bringup.orchestrator import environment, ros_environment
+    from exo_bringup.environment import environment, ros_environment
     from exo_common.cdr import JointStateEncoder, decode_joint_state
     from exo_common.realtime import RT_PRIORITY_ENV, fifo_thread
     from exo_common.ros import COMMAND_QOS, STATE_QOS, HotPath, hot_publisher

@@ -23,17 +23,12 @@ from __future__ import annotations
 import contextlib
 import json
 import os
-import signal
-import subprocess
-import sys
-import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path
 
 import yaml
 
-from exo_common.data import package_file
 from exo_common.errors import ExoError, UsageError
 from exo_common.realtime import RT_PRIORITY_ENV, fifo_permitted
 from exo_common.ros import PARENT_PID_ENV
@@ -43,6 +38,8 @@ from exo_sim.scenario import Scenario
 from exo_trajectory.limits import check_limits
 
 from .domain import lease_domain
+from .environment import environment, ros_environment
+from .processes import NodeProcess, StopSignals, stop_processes
 from .recorder import OPTIONAL_TOPICS
 
 NODE_MODULES = (("exo_plant", "exo_plant.node"), ("exo_trajectory", "exo_trajectory.node"),
@@ -55,8 +52,6 @@ STALL_TIMEOUT = 30.0     # s of wall time without progress before a run is decla
 # watchdog's safe torque off comes command_timeout after the last command)
 AFTERMATH_S = 0.25
 AFTERMATH_WALL_S = 2.0
-FASTDDS_PROFILE = package_file("exo_bringup", "fastdds.xml")
-STOP_GRACE = 5.0         # s between SIGINT and SIGTERM, and between SIGTERM and SIGKILL
 
 
 class GraphError(ExoError, RuntimeError):
@@ -112,90 +107,6 @@ def _run_parameters(request: RunRequest, duration: float) -> dict:
             for node, values in run.items()}
 
 
-class _StopSignals:
-    """While a run lasts, SIGINT and SIGTERM are only recorded; :meth:`check` raises
-    KeyboardInterrupt(the signal's name) where the run can stop cleanly.
-
-    Raised by a handler, KeyboardInterrupt lands at whatever bytecode the main thread
-    runs, mostly code not written to be cut anywhere: inside rclpy's executor (in a
-    message's ``__init__`` called from rclpy's C++ it comes out as a RuntimeError or a
-    SystemError; in a ``__del__`` it is dropped), between the recorder's take and write
-    (a sample missing from the bag), inside the bag writer (a damaged file), inside
-    subprocess.Popen (a node started and never stopped). A second signal while the run
-    stops is ignored. On leaving, a signal not yet acted on raises KeyboardInterrupt
-    unless an error is on its way. A signal ignored when the run starts stays ignored
-    (a background job of a script inherits SIGINT so, to be left alone by Ctrl-C in the
-    terminal). Only the main thread can set handlers; elsewhere this records nothing.
-    """
-
-    SIGNALS = (signal.SIGINT, signal.SIGTERM)
-
-    def __init__(self):
-        self.received: str | None = None
-        self._saved: dict = {}
-
-    def __enter__(self):
-        if threading.current_thread() is threading.main_thread():
-            try:
-                for signum in self.SIGNALS:
-                    if signal.getsignal(signum) != signal.SIG_IGN:
-                        self._saved[signum] = signal.signal(signum, self._record)
-            except BaseException:  # a signal that came just before, under the old handler
-                self._restore()
-                raise
-        return self
-
-    def _record(self, signum, _frame) -> None:
-        if self.received is None:
-            self.received = signal.Signals(signum).name
-
-    def check(self) -> None:
-        if self.received is not None:
-            raise KeyboardInterrupt(self.received)
-
-    def _restore(self) -> None:
-        # both signals held meanwhile: one arriving between the two restores would raise
-        # under the first restored handler and leave the other one on _record
-        held = signal.pthread_sigmask(signal.SIG_BLOCK, self.SIGNALS)
-        try:
-            for signum, handler in self._saved.items():
-                signal.signal(signum, handler)
-            self._saved = {}
-        finally:
-            signal.pthread_sigmask(signal.SIG_SETMASK, held)
-
-    def __exit__(self, exc_type, _exc, _tb) -> None:
-        self._restore()
-        if exc_type is None:
-            self.check()
-
-
-class _Child:
-    def __init__(self, name: str, module: str, params: list[Path], env: dict, log_dir: Path):
-        self.name = name
-        self.log_path = log_dir / f"{name}.log"
-        self._log = open(self.log_path, "w", encoding="utf-8")
-        args = [sys.executable, "-m", module, "--ros-args"]
-        for path in params:
-            args += ["--params-file", str(path)]
-        self.process = subprocess.Popen(args, env=env, stdout=self._log,
-                                        stderr=subprocess.STDOUT, start_new_session=True)
-
-    def failure(self) -> str | None:
-        """A one-line reason if the process has exited."""
-        code = self.process.poll()
-        if code is None:
-            return None
-        self._log.flush()
-        lines = [line.strip() for line in self.log_path.read_text(errors="replace").splitlines()
-                 if line.strip()]
-        last = lines[-1] if lines else "no output"
-        return f"{self.name} exited with status {code}: {last} (log: {self.log_path})"
-
-    def close_log(self) -> None:
-        self._log.close()
-
-
 def default_rt_priority() -> int:
     """The critical path's priority when none is asked for: DEFAULT_RT_PRIORITY where
     this process may take it, else 0 (normal scheduling)."""
@@ -215,56 +126,10 @@ def _realtime_priority(request: RunRequest) -> int:
     return default_rt_priority() if request.mode == "realtime" else 0
 
 
-def stop_children(children: list[_Child]) -> None:
-    """SIGINT every child, then SIGTERM, then SIGKILL, until none is left."""
-    for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGKILL):
-        alive = [c for c in children if c.process.poll() is None]
-        if not alive:
-            break
-        for child in alive:
-            try:
-                os.killpg(child.process.pid, sig)
-            except ProcessLookupError:
-                pass
-        deadline = time.monotonic() + STOP_GRACE
-        while time.monotonic() < deadline and any(c.process.poll() is None for c in alive):
-            time.sleep(0.02)
-    for child in children:
-        if child.process.poll() is None:
-            child.process.wait()
-        child.close_log()
-
-
-def ros_environment(domain_id: int) -> dict[str, str]:
-    """The ROS 2 variables of every process of a run (and of ``exo bench``'s ping-pong)."""
-    return {"ROS_DOMAIN_ID": str(domain_id),
-            "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST",
-            "RMW_IMPLEMENTATION": "rmw_fastrtps_cpp",
-            # publish() writes in the calling thread: no hand-off to a sender thread on
-            # the 1 kHz path (ASYNCHRONOUS halves the lockstep rate)
-            "RMW_FASTRTPS_PUBLICATION_MODE": "SYNCHRONOUS",
-            "FASTRTPS_DEFAULT_PROFILES_FILE": str(FASTDDS_PROFILE)}
-
-
-@contextlib.contextmanager
-def environment(values: dict[str, str]):
-    """Set environment variables for the duration of the block, then restore them."""
-    saved = {key: os.environ.get(key) for key in values}
-    os.environ.update(values)
-    try:
-        yield
-    finally:
-        for key, value in saved.items():
-            if value is None:
-                os.environ.pop(key, None)
-            else:
-                os.environ[key] = value
-
-
 class _GraphRun:
     """One run: the children, this process's node (and recorder), the phases."""
 
-    def __init__(self, request: RunRequest, progress, stop: _StopSignals):
+    def __init__(self, request: RunRequest, progress, stop: StopSignals):
         import rclpy
         from rclpy.context import Context
         from rclpy.executors import SingleThreadedExecutor
@@ -279,7 +144,7 @@ class _GraphRun:
         self.duration = request.duration or scenario.trajectory.duration
         self.samples = int(round(self.duration / self.dt))
         check_switches(request.switches, self.dt, self.samples)
-        self.children: list[_Child] = []
+        self.children: list[NodeProcess] = []
         self.started = False  # the plant has accepted ~/start
         self.realtime_priority = 0
         self.failed: str | None = None  # the child whose exit ended the run
@@ -306,7 +171,7 @@ class _GraphRun:
                 if self.realtime_priority and name in CRITICAL_PATH:
                     # the child takes it before rclpy starts threads: they all inherit it
                     child_env = dict(env, **{RT_PRIORITY_ENV: str(self.realtime_priority)})
-                self.children.append(_Child(name, module, [*scenario.files, run_file],
+                self.children.append(NodeProcess(name, module, [*scenario.files, run_file],
                                             child_env, out / "logs"))
             self.context = Context()
             # This process joins the same domain, localhost only, with the same Fast DDS
@@ -327,14 +192,14 @@ class _GraphRun:
         """Stop everything this run started; safe to call at any point, and twice.
 
         The bag first gets every message taken so far, then the nodes are stopped. A
-        Ctrl-C or SIGTERM meanwhile does not interrupt this (see _StopSignals): that would
-        leave nodes running or the bag unfinished; stop_children's escalation bounds it."""
+        Ctrl-C or SIGTERM meanwhile does not interrupt this (see StopSignals): that would
+        leave nodes running or the bag unfinished; stop_processes's escalation bounds it."""
         try:
             if self.recorder is not None:
                 self.recorder.close()
                 self.recorder = None
         finally:
-            stop_children(self.children)
+            stop_processes(self.children)
             if self.executor is not None:
                 self.executor.shutdown()
             if self.node is not None:
@@ -613,7 +478,7 @@ def run_graph(request: RunRequest, progress=None) -> dict:
     ``progress(t, duration, real_time_factor)`` is called about every 0.25 s.
     Whatever happens, every process the run started is stopped before this returns.
     """
-    with _StopSignals() as stop:
+    with StopSignals() as stop:
         run = _GraphRun(request, progress, stop)
         try:
             return run.run()

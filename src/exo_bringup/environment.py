@@ -1,0 +1,36 @@
+"""The environment of every process of a run: the domain, localhost-only discovery and the
+Fast DDS settings, set for this process while a block lasts."""
+from __future__ import annotations
+
+import contextlib
+import os
+
+from exo_common.data import package_file
+
+FASTDDS_PROFILE = package_file("exo_bringup", "fastdds.xml")
+
+
+def ros_environment(domain_id: int) -> dict[str, str]:
+    """The ROS 2 variables of every process of a run (and of ``exo bench``'s ping-pong)."""
+    return {"ROS_DOMAIN_ID": str(domain_id),
+            "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST",
+            "RMW_IMPLEMENTATION": "rmw_fastrtps_cpp",
+            # publish() writes in the calling thread: no hand-off to a sender thread on
+            # the 1 kHz path (ASYNCHRONOUS halves the lockstep rate)
+            "RMW_FASTRTPS_PUBLICATION_MODE": "SYNCHRONOUS",
+            "FASTRTPS_DEFAULT_PROFILES_FILE": str(FASTDDS_PROFILE)}
+
+
+@contextlib.contextmanager
+def environment(values: dict[str, str]):
+    """Set environment variables for the duration of the block, then restore them."""
+    saved = {key: os.environ.get(key) for key in values}
+    os.environ.update(values)
+    try:
+        yield
+    finally:
+        for key, value in saved.items():
+            if value is None:
+                os.environ.pop(key, None)
+            else:
+                os.environ[key] = value

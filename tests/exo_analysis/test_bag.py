@@ -106,30 +106,21 @@ def test_recorded_parameters_that_are_not_json_are_a_bag_error(tmp_path):
         read_series(_write_bag(tmp_path / "bag", {"exo.parameters": "{nodes"}))
 
 
+@pytest.mark.parametrize("read, module, step", [
+    (bag_metrics, bag_module, "take_state_message"),      # computing the indices
+    (read_series, series_module, "reference_samples"),    # reading the series
+])
 @pytest.mark.parametrize("error", [KeyError(3), IndexError("list index out of range")])
-def test_a_bug_while_computing_the_indices_keeps_its_own_exception(tmp_path, monkeypatch,
-                                                                    error):
+def test_a_bug_while_reading_keeps_its_own_exception(tmp_path, monkeypatch, read, module, step,
+                                                     error):
     path = _write_bag(tmp_path / "bag")
 
     def broken(*_args):
         raise error
 
-    monkeypatch.setattr(bag_module, "take_state_message", broken)
+    monkeypatch.setattr(module, step, broken)
     with pytest.raises(type(error)) as caught:
-        bag_metrics(path)
-    assert not isinstance(caught.value, BagError)
-
-
-@pytest.mark.parametrize("error", [KeyError(3), IndexError("list index out of range")])
-def test_a_bug_while_reading_the_series_keeps_its_own_exception(tmp_path, monkeypatch, error):
-    path = _write_bag(tmp_path / "bag")
-
-    def broken(*_args):
-        raise error
-
-    monkeypatch.setattr(series_module, "reference_samples", broken)
-    with pytest.raises(type(error)) as caught:
-        read_series(path)
+        read(path)
     assert not isinstance(caught.value, BagError)
 
 

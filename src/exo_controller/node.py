@@ -142,7 +142,7 @@ class ControllerNode(Node):
             values=[KeyValue(key="fault", value=self.safety.fault or "")])
         report = DiagnosticArray(status=[
             ros.input_status("exo_controller", self.guard,
-                         {"refused_reference": self.references.refused}), safety])
+                             {"refused_reference": self.references.refused}), safety])
         ros.set_stamp(report.header.stamp, max(self.rules.last_index, 0), self.dt_ns)
         self.diagnostics_pub.publish(report)
 

@@ -13,7 +13,7 @@ from std_srvs.srv import Trigger
 from exo_bringup.domain import lease_domain
 from exo_bringup.environment import environment, ros_environment
 from exo_common.cdr import JointStateEncoder, decode_joint_state
-from exo_common.ros import REPORT_QOS
+from exo_common.ros import REPORT_QOS, STATE_QOS
 
 
 class Graph:
@@ -109,3 +109,48 @@ def diagnostics(node, name) -> list:
                              lambda msg: got.extend(s for s in msg.status if s.name == name),
                              REPORT_QOS)
     return got
+
+
+class Bystander:
+    """A process's own node on another run's domain (as any rclpy program on the host would
+    join it), spun in a thread: every /joint_states and /joint_command sample it receives, as
+    (stamp ns, effort), and every /diagnostics status."""
+
+    def __init__(self, domain_id: int):
+        import threading
+
+        with environment(ros_environment(domain_id)):
+            self.context = Context()
+            rclpy.init(context=self.context, domain_id=domain_id)
+            self.node = rclpy.create_node("bystander", context=self.context)
+        self.states, self.commands, self.statuses = [], [], []
+        for topic, got in (("/joint_states", self.states), ("/joint_command", self.commands)):
+            self.node.create_subscription(
+                JointState, topic, lambda data, got=got: got.append(_stamp_and_effort(data)),
+                STATE_QOS, raw=True)
+        self.node.create_subscription(DiagnosticArray, "/diagnostics",
+                                      lambda msg: self.statuses.extend(msg.status), REPORT_QOS)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self._thread = threading.Thread(target=self._spin, daemon=True)
+        self._thread.start()
+
+    def _spin(self) -> None:
+        from rclpy.executors import ExternalShutdownException
+
+        try:
+            while self.context.ok():
+                self.executor.spin_once(timeout_sec=0.01)
+        except ExternalShutdownException:
+            pass
+
+    def close(self) -> None:
+        self.context.try_shutdown()
+        self._thread.join(timeout=5.0)
+        self.executor.shutdown()
+        self.node.destroy_node()
+
+
+def _stamp_and_effort(data: bytes) -> tuple[int, tuple[float, ...]]:
+    sec, nanosec, _names, _position, _velocity, effort = decode_joint_state(data)
+    return sec * 1_000_000_000 + nanosec, effort

@@ -13,7 +13,10 @@
    the bag (``--bag``) fed from raw subscriptions.
 5. When exo_metrics has every sample, fetch the indices (``/exo_metrics/indices``)
    and the plant's timing (``/exo_plant/timing``), stop every child (SIGINT, then
-   SIGTERM, then SIGKILL) and return the metrics.json document.
+   SIGTERM, then SIGKILL), the plant last, and return the metrics.json document.
+   The plant's way out is its safe torque off (a zero-torque sample and its reason on
+   /diagnostics, exo_plant.node); the bag takes what every node publishes until it
+   has exited.
 
 Any failure (a node exits, the graph never connects, the run stalls) raises
 :class:`GraphError` with a one-line reason, after the same clean stop.
@@ -42,7 +45,8 @@ from .environment import environment, ros_environment
 from .processes import NodeProcess, StopSignals, stop_processes
 from .recorder import OPTIONAL_TOPICS
 
-NODE_MODULES = (("exo_plant", "exo_plant.node"), ("exo_trajectory", "exo_trajectory.node"),
+PLANT = "exo_plant"
+NODE_MODULES = ((PLANT, "exo_plant.node"), ("exo_trajectory", "exo_trajectory.node"),
                 ("exo_controller", "exo_controller.node"), ("exo_metrics", "exo_metrics.node"))
 CRITICAL_PATH = ("exo_plant", "exo_controller")  # what --rt-priority raises
 DEFAULT_RT_PRIORITY = 50  # ros2_control's controller manager takes SCHED_FIFO 50 too
@@ -52,6 +56,26 @@ STALL_TIMEOUT = 30.0     # s of wall time without progress before a run is decla
 # watchdog's safe torque off comes command_timeout after the last command)
 AFTERMATH_S = 0.25
 AFTERMATH_WALL_S = 2.0
+
+
+class _FirstFailure:
+    """``function()`` until it raises once; :meth:`raise_failure` raises that afterwards
+    (a recorder that failed while the nodes stop must not keep them from being stopped)."""
+
+    def __init__(self, function):
+        self.function = function
+        self.failure: BaseException | None = None
+
+    def __call__(self) -> None:
+        if self.function is not None and self.failure is None:
+            try:
+                self.function()
+            except Exception as err:
+                self.failure = err
+
+    def raise_failure(self) -> None:
+        if self.failure is not None:
+            raise self.failure
 
 
 class GraphError(ExoError, RuntimeError):
@@ -149,6 +173,7 @@ class _GraphRun:
         self.realtime_priority = 0
         self.failed: str | None = None  # the child whose exit ended the run
         self.recorder = None
+        self.closed_recorder = None
         self.node = None
         self.executor = None
         self.context = None
@@ -191,13 +216,19 @@ class _GraphRun:
     def close(self) -> None:
         """Stop everything this run started; safe to call at any point, and twice.
 
-        The bag first gets every message taken so far, then the nodes are stopped. A
-        Ctrl-C or SIGTERM meanwhile does not interrupt this (see StopSignals): that would
-        leave nodes running or the bag unfinished; stop_processes's escalation bounds it."""
+        The nodes are stopped, the plant last (it takes the torque off on its way out,
+        and no node is left to command it after), while the bag takes what they publish;
+        then the bag is closed. A Ctrl-C or SIGTERM meanwhile does not interrupt this (see
+        StopSignals): that would leave nodes running or the bag unfinished;
+        stop_processes's escalation bounds it."""
+        drain = _FirstFailure(self.recorder.drain if self.recorder is not None else None)
         try:
+            stop_processes([c for c in self.children if c.name != PLANT], drain)
+            stop_processes([c for c in self.children if c.name == PLANT], drain)
+            drain.raise_failure()
             if self.recorder is not None:
                 self.recorder.close()
-                self.recorder = None
+                self.closed_recorder, self.recorder = self.recorder, None
         finally:
             stop_processes(self.children)
             if self.executor is not None:
@@ -305,7 +336,6 @@ class _GraphRun:
                        "realtime_priority": self.realtime_priority})
         violations = check_limits(scenario.trajectory.make_profile(),
                                   scenario.trajectory.limits, self.duration, self.dt)
-        recorder = self.recorder
         return {
             "scenario": scenario.name, "controller": request.controller, "mode": request.mode,
             "dt": self.dt, "duration": summary["samples"] * self.dt,
@@ -318,12 +348,18 @@ class _GraphRun:
             "rejected_samples": summary["rejected_samples"],
             "ros_domain_id": self.lease.domain_id,
             "bag": str(request.bag) if request.bag is not None else None,
-            "bag_messages": dict(recorder.counts) if recorder is not None else None,
-            "bag_unstamped_messages": ({t: n for t, n in recorder.unstamped.items() if n}
-                                       if recorder is not None else None),
-            "bag_complete": recorder.complete(self.samples) if recorder is not None else None,
             "reference_limit_violations": [v.describe() for v in violations],
         }
+
+    def bag_summary(self) -> dict:
+        """What the closed bag holds, for metrics.json: messages per topic (the plant's
+        zero-torque sample after the run included), those without a stamp, complete."""
+        recorder = self.closed_recorder
+        if recorder is None:
+            return {"bag_messages": None, "bag_unstamped_messages": None, "bag_complete": None}
+        return {"bag_messages": dict(recorder.counts),
+                "bag_unstamped_messages": {t: n for t, n in recorder.unstamped.items() if n},
+                "bag_complete": recorder.complete(self.samples)}
 
     def _on_clock(self, msg) -> None:
         self.clock_ns = msg.clock.sec * 1_000_000_000 + msg.clock.nanosec
@@ -481,9 +517,11 @@ def run_graph(request: RunRequest, progress=None) -> dict:
     with StopSignals() as stop:
         run = _GraphRun(request, progress, stop)
         try:
-            return run.run()
+            document = run.run()
         except GraphError:
             run.record_aftermath()
             raise
         finally:
             run.close()
+        document.update(run.bag_summary())
+        return document

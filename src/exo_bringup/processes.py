@@ -99,8 +99,10 @@ class NodeProcess:
         self._log.close()
 
 
-def stop_processes(children: list[NodeProcess]) -> None:
-    """SIGINT every node process, then SIGTERM, then SIGKILL, until none is left."""
+def stop_processes(children: list[NodeProcess], while_waiting=None) -> None:
+    """SIGINT every node process, then SIGTERM, then SIGKILL, until none is left;
+    ``while_waiting()`` is called every 20 ms meanwhile (a recorder's drain: what they
+    publish on the way out is taken as it comes)."""
     for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGKILL):
         alive = [c for c in children if c.process.poll() is None]
         if not alive:
@@ -112,6 +114,8 @@ def stop_processes(children: list[NodeProcess]) -> None:
                 pass
         deadline = time.monotonic() + STOP_GRACE
         while time.monotonic() < deadline and any(c.process.poll() is None for c in alive):
+            if while_waiting is not None:
+                while_waiting()
             time.sleep(0.02)
     for child in children:
         if child.process.poll() is None:

@@ -1,4 +1,5 @@
-"""sensor_msgs/JointState as CDR bytes, without building message objects.
+"""sensor_msgs/JointState as CDR bytes, and trajectory_msgs/JointTrajectory read from
+them, without building rclpy message objects.
 
 The 1 kHz path publishes and takes /joint_states and /joint_command serialized
 (rclpy ``publish(bytes)`` and ``raw=True`` subscriptions): converting a
@@ -11,12 +12,19 @@ Layout: 4-byte encapsulation header, then, aligned relative to the payload,
 Header (int32 sec, uint32 nanosec, string frame_id), string[] name,
 float64[] position, velocity, effort. A string is uint32 length (with the
 terminating NUL) + bytes + NUL; a sequence is uint32 count + elements, doubles
-8-byte aligned.
+8-byte aligned. A JointTrajectory is Header, string[] joint_names, then a sequence of
+points, each float64[] positions, velocities, accelerations, effort and a
+builtin_interfaces/Duration (int32 sec, uint32 nanosec) time_from_start.
+
+/exo/reference comes in chunks of hundreds of points: rclpy's deserialisation of one
+took 5 ms, in the thread that answers the 1 kHz states, where this reader takes a tenth
+of that (:func:`decode_joint_trajectory`).
 """
 from __future__ import annotations
 
 import functools
 import struct
+from typing import NamedTuple
 
 from .errors import ExoError
 
@@ -121,3 +129,114 @@ def decode_joint_state(data: bytes):
     except UnicodeDecodeError:
         raise CdrError("joint name is not UTF-8") from None
     return sec, nanosec, names, arrays[0], arrays[1], arrays[2]
+
+
+class Time(NamedTuple):
+    """builtin_interfaces/Time or Duration."""
+    sec: int
+    nanosec: int
+
+
+class Header(NamedTuple):
+    stamp: Time
+    frame_id: str
+
+
+class TrajectoryPoint(NamedTuple):
+    positions: tuple
+    velocities: tuple
+    accelerations: tuple
+    effort: tuple
+    time_from_start: Time
+
+
+class JointTrajectory(NamedTuple):
+    """What :func:`decode_joint_trajectory` reads: the fields of
+    trajectory_msgs/JointTrajectory, by the same names."""
+    header: Header
+    joint_names: list
+    points: list
+
+
+class _Reader:
+    """A cursor over CDR bytes; every read checks the end (CdrError past it)."""
+
+    def __init__(self, data: bytes):
+        if len(data) < 12 or data[0:2] != b"\x00\x01":
+            raise CdrError("not little-endian CDR")
+        self.data = data
+        self.offset = 4
+
+    def _align(self, alignment: int) -> None:
+        self.offset += _pad(self.offset - 4, alignment)
+
+    def u32(self) -> int:
+        self._align(4)
+        (value,) = _U32.unpack_from(self.data, self.offset)
+        self.offset += 4
+        return value
+
+    def time(self) -> Time:
+        self._align(4)
+        value = Time(*_STAMP.unpack_from(self.data, self.offset))
+        self.offset += 8
+        return value
+
+    def string(self) -> str:
+        length = self.u32()
+        if length == 0 or self.offset + length > len(self.data):
+            raise CdrError("string past the end")
+        text = self.data[self.offset:self.offset + length - 1].decode()
+        self.offset += length
+        return text
+
+    def doubles(self) -> tuple:
+        count = self.u32()
+        if not count:
+            return ()
+        self._align(8)
+        if self.offset + 8 * count > len(self.data):
+            raise CdrError("array past the end")
+        values = _doubles_struct(count).unpack_from(self.data, self.offset)
+        self.offset += 8 * count
+        return values
+
+    def count(self, smallest_element: int) -> int:
+        """A sequence's length, refused if its elements could not fit in what is left."""
+        count = self.u32()
+        if count * smallest_element > len(self.data) - self.offset:
+            raise CdrError("sequence past the end")
+        return count
+
+
+def decode_trajectory_head(data: bytes) -> tuple[Header, list[str], int, int]:
+    """(header, joint_names, number of points, offset of the first point) of CDR
+    JointTrajectory bytes; CdrError as :func:`decode_joint_trajectory`."""
+    try:
+        reader = _Reader(data)
+        header = Header(reader.time(), reader.string())
+        names = [reader.string() for _ in range(reader.count(5))]
+        count = reader.count(24)  # an empty point: four counts and a Duration
+        return header, names, count, reader.offset
+    except struct.error as err:
+        raise CdrError(f"truncated: {err}") from None
+    except UnicodeDecodeError:
+        raise CdrError("joint name is not UTF-8") from None
+
+
+def decode_joint_trajectory(data: bytes) -> JointTrajectory:
+    """A trajectory_msgs/JointTrajectory from CDR bytes (the fields, as named tuples).
+
+    Raises CdrError for anything that is not a well-formed little-endian
+    JointTrajectory (wrong encapsulation, truncated, lengths past the end)."""
+    header, names, count, offset = decode_trajectory_head(data)
+    reader = _Reader(data)
+    reader.offset = offset
+    points = []
+    doubles, time = reader.doubles, reader.time
+    try:
+        for _ in range(count):
+            points.append(TrajectoryPoint(doubles(), doubles(), doubles(), doubles(), time()))
+    except struct.error as err:
+        raise CdrError(f"truncated: {err}") from None
+    return JointTrajectory(header, names, points)

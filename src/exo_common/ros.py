@@ -9,7 +9,6 @@
 """
 from __future__ import annotations
 
-import functools
 import os
 import sys
 import threading
@@ -164,6 +163,11 @@ class HotPath:
     and then takes everything queued (for observers off the critical path, whose
     queues are deep enough to hold a period's messages).
 
+    A handler's exception ends :meth:`spin` (``run_node`` then ends the node with it):
+    the handlers refuse and count bad input without raising, so an exception is a bug
+    or a fault, and a node that went on after one would answer some samples and not
+    others.
+
     The wait set and the takes are rclpy's private API (:mod:`exo_common.rclpy_private`),
     checked against the installed rclpy when the first HotPath is made.
     """
@@ -173,17 +177,16 @@ class HotPath:
         self.node = node
         self.group = _ServedByHotPath()
         self.poll_period = poll_period
-        self.subscriptions = []   # (subscription, its handler run through _call)
+        self.subscriptions = []   # (subscription, its handler)
         self.timers = []
-        self.handler_errors = 0   # messages whose handler raised (logged, dropped)
 
-    def subscribe(self, msg_type, topic: str, handler, qos, raw: bool = True):
-        """A subscription whose messages (raw bytes unless raw=False) go to handler."""
+    def subscribe(self, msg_type, topic: str, handler, qos):
+        """A subscription whose messages go to handler as serialized bytes (decoding them
+        into rclpy's message objects costs more than most handlers' work)."""
         subscription = self.node.create_subscription(
-            msg_type, topic, handler, qos, raw=raw, callback_group=self.group,
+            msg_type, topic, handler, qos, raw=True, callback_group=self.group,
             event_callbacks=SubscriptionEventCallbacks(use_default_callbacks=False))
-        # bound once: a wake-up's takes allocate nothing for it
-        self.subscriptions.append((subscription, functools.partial(self._call, handler)))
+        self.subscriptions.append((subscription, handler))
         return subscription
 
     def timer(self, period: float, callback):
@@ -200,43 +203,34 @@ class HotPath:
         timer.cancel()
         self.timers = [t for t in self.timers if t is not timer]
 
-    def spin(self, timeout: float = 0.05) -> None:
-        """Serve until the context shuts down; exceptions of handlers propagate."""
+    def spin(self, stop: threading.Event | None = None, timeout: float = 0.05) -> None:
+        """Serve until the context shuts down or ``stop`` is set (seen within ``timeout``,
+        or the poll period); a handler's exception propagates, unless the context was shut
+        down meanwhile (a publication then fails for that reason alone)."""
         context = self.node.context
         timeout_ns = int((self.poll_period or timeout) * 1e9)
-        while context.ok():
-            timers = self.timers
-            waited = [] if self.poll_period else [s for s, _ in self.subscriptions]
-            # the set is rebuilt only when the timers change
-            with rclpy_private.WaitSet(context, waited, timers) as wait_set:
-                while context.ok() and timers is self.timers:
-                    if waited or timers:
-                        wait_set.wait(timeout_ns)
-                    else:  # polling: rcl refuses to wait on an empty set
-                        time.sleep(self.poll_period)
-                    if not context.ok():
-                        return  # shut down while waiting: publish nothing more
-                    for i, timer in enumerate(timers):
-                        if wait_set.timer_ready(i):
-                            rclpy_private.call_timer(timer)
-                            self._call(timer.callback)
-                    self.take_all()
-
-    def _call(self, function, *args) -> None:
-        """Run a callback; an exception is logged, not raised, unless it is StopNode or the
-        context is shutting down (then the loop ends at its next check). The handlers
-        refuse and count bad input without raising, so an exception is a bug: the first
-        is logged with its traceback."""
+        stop = stop or threading.Event()
         try:
-            function(*args)
-        except StopNode:
-            raise
-        except Exception as err:
-            if self.node.context.ok():
-                self.handler_errors += 1
-                where = f"\n{traceback.format_exc()}" if self.handler_errors == 1 else ""
-                self.node.get_logger().error(f"callback failed: {err!r}{where}",
-                                             throttle_duration_sec=1.0)
+            while context.ok() and not stop.is_set():
+                timers = self.timers
+                waited = [] if self.poll_period else [s for s, _ in self.subscriptions]
+                # the set is rebuilt only when the timers change
+                with rclpy_private.WaitSet(context, waited, timers) as wait_set:
+                    while timers is self.timers and context.ok() and not stop.is_set():
+                        if waited or timers:
+                            wait_set.wait(timeout_ns)
+                        else:  # polling: rcl refuses to wait on an empty set
+                            time.sleep(self.poll_period)
+                        if not context.ok() or stop.is_set():
+                            return  # asked to stop while waiting: serve nothing more
+                        for i, timer in enumerate(timers):
+                            if wait_set.timer_ready(i):
+                                rclpy_private.call_timer(timer)
+                                timer.callback()
+                        self.take_all()
+        except Exception:
+            if context.ok():
+                raise
 
     def take_all(self) -> int:
         """Hand every queued message to its handler without waiting; return how many."""
@@ -250,30 +244,66 @@ class HotPath:
 # kill -9 of `exo run` leaves no node publishing behind it.
 PARENT_PID_ENV = "EXO_PARENT_PID"
 ORPHAN_POLL_S = 0.25
+# On the way out, how long a node waits for its reliable readers to acknowledge what it
+# published (a reader of a killed process never does: this bounds the wait for it)
+FLUSH_TIMEOUT_S = 0.5
 
 
-def _stop_when_orphaned(parent_pid: int) -> None:
+class StopRequest:
+    """Why a node's process is to end: the first reason given wins. Signal handlers and
+    other threads only ask; the main thread acts (see :func:`run_node`)."""
+
+    def __init__(self):
+        self.event = threading.Event()
+        self.reason: str | None = None
+
+    def ask(self, reason: str) -> None:
+        if self.reason is None:
+            self.reason = reason
+        self.event.set()
+
+
+def _stop_when_orphaned(parent_pid: int, stop: StopRequest) -> None:
     import rclpy
 
-    while rclpy.ok():
+    while rclpy.ok() and not stop.event.is_set():
         if os.getppid() != parent_pid:
             print(f"error: the parent process {parent_pid} is gone; stopping", file=sys.stderr)
-            rclpy.try_shutdown()
+            stop.ask(f"the parent process {parent_pid} is gone")
             return
         time.sleep(ORPHAN_POLL_S)
 
 
-def run_node(make_node, args=None) -> int:
-    """Create a node and serve it until shutdown; the exit status is returned.
+def flush_publishers(node, timeout: float = FLUSH_TIMEOUT_S) -> list[str]:
+    """Wait, at most ``timeout`` in all, until every reliable reader has acknowledged
+    everything ``node`` published; the topics still unacknowledged then."""
+    from rclpy.duration import Duration
 
-    A refused start prints one line and gives 2; :class:`StopNode` from a
-    callback prints its reason and gives its code. With ``EXO_RT_PRIORITY=N`` in
-    the environment the process first takes SCHED_FIFO priority N; with
-    ``EXO_PARENT_PID=P`` it shuts down once process P is no longer its parent.
-    The executor runs in a second thread; the main thread serves the node's
-    ``hot_path`` if it has one. SIGINT and SIGTERM shut the context down, which
-    ends both loops, and the node is destroyed only after the executor thread
-    has left.
+    deadline = time.monotonic() + timeout
+    unacknowledged = []
+    for publisher in node.publishers:
+        left = max(0.0, deadline - time.monotonic())
+        if not publisher.wait_for_all_acked(Duration(nanoseconds=int(left * 1e9))):
+            unacknowledged.append(publisher.topic_name)
+    return unacknowledged
+
+
+def run_node(make_node, args=None) -> int:
+    """Create a node and serve it until it is asked to stop; the exit status is returned.
+
+    A refused start prints one line and gives 2; :class:`StopNode` from a callback prints
+    its reason and gives its code, and so does any other exception of a callback (a bug:
+    its traceback is printed first), as status 1. With ``EXO_RT_PRIORITY=N`` in the
+    environment the process first takes SCHED_FIFO priority N; with ``EXO_PARENT_PID=P``
+    it stops once process P is no longer its parent. The executor runs in a second
+    thread; the main thread serves the node's ``hot_path`` if it has one.
+
+    Whatever ends it (SIGINT, SIGTERM, the parent gone, StopNode, a failed callback), the
+    main thread then calls the node's ``safe_stop(reason)`` if it has one, while the
+    executor still runs, and waits for the reliable readers to acknowledge what the node
+    published (:func:`flush_publishers`), so that its last messages, and a recorder's
+    copy of them, are not lost with the process. Only then is the context shut down and
+    the node destroyed, after the executor thread has left.
     """
     import signal
 
@@ -286,28 +316,32 @@ def run_node(make_node, args=None) -> int:
         print(f"error: {refused}", file=sys.stderr)
         return START_REFUSED
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    stop = StopRequest()
     for signum in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(signum, lambda *_: rclpy.try_shutdown())
+        signal.signal(signum, lambda number, _frame: stop.ask(signal.Signals(number).name))
     node = None
     thread = None
     stopped: list[StopNode] = []
 
+    def failed(err: Exception) -> None:
+        if not isinstance(err, StopNode):
+            traceback.print_exc()  # to the node's log; its last line stays the one-line reason
+            err = StopNode(1, f"{type(err).__name__}: {err}")
+        stopped.append(err)
+        stop.ask(str(err))
+
     def spin_executor(executor):
         try:
             executor.spin()
-        except StopNode as stop:
-            stopped.append(stop)
         except ExternalShutdownException:
             pass
-        except Exception as err:  # a failed service, timer or parameter callback: a bug
-            traceback.print_exc()  # to the node's log; its last line stays the one-line reason
-            stopped.append(StopNode(1, f"{type(err).__name__}: {err}"))
-        finally:
-            rclpy.try_shutdown()
+        except Exception as err:  # StopNode, or a failed service, timer or parameter callback
+            failed(err)
 
     parent = os.environ.pop(PARENT_PID_ENV, None)
     if parent:
-        threading.Thread(target=_stop_when_orphaned, args=(int(parent),), daemon=True).start()
+        threading.Thread(target=_stop_when_orphaned, args=(int(parent), stop),
+                         daemon=True).start()
     try:
         try:
             node = make_node()
@@ -321,12 +355,17 @@ def run_node(make_node, args=None) -> int:
         hot_path = getattr(node, "hot_path", None)
         try:
             if hot_path is not None:
-                hot_path.spin()
+                hot_path.spin(stop.event)
             else:
-                while rclpy.ok():
-                    time.sleep(0.05)
-        except StopNode as stop:
-            stopped.append(stop)
+                while rclpy.ok() and not stop.event.wait(0.05):
+                    pass
+        except Exception as err:
+            failed(err)
+        if rclpy.ok():
+            safe_stop = getattr(node, "safe_stop", None)
+            if safe_stop is not None:
+                safe_stop(stop.reason or "the context was shut down")
+            flush_publishers(node)
     finally:
         rclpy.try_shutdown()
         if thread is not None:

@@ -19,7 +19,9 @@ structural ones (``b0_mode``, ``eso.discretization``, ``torque_limit``, the nomi
 and its mismatch, dt) can be changed the same way, by parameter name (``pid.ki``). A
 refused value leaves the running law untouched.
 ``~/status`` (std_srvs/Trigger) returns the law, the samples answered and the
-saturated samples per joint as JSON.
+saturated samples per joint as JSON. A computation that fails (a diverged observer or
+law: exo_controller.answer's FAILED) ends the node with status 1 and its reason; the
+plant's watchdog then takes the torque off.
 """
 from __future__ import annotations
 
@@ -72,7 +74,7 @@ class ControllerNode(Node):
         self.create_service(Trigger, "~/status", self._on_status)
         self.hot_path = ros.HotPath(self)
         self.hot_path.subscribe(JointTrajectory, "/exo/reference", self._on_reference,
-                                ros.REFERENCE_QOS, raw=False)
+                                ros.REFERENCE_QOS)
         self.hot_path.subscribe(JointState, "/joint_states", self._on_state, ros.STATE_QOS)
 
     # -- parameters ----------------------------------------------------------
@@ -85,8 +87,8 @@ class ControllerNode(Node):
                 self.controller.retune(name, value)
 
     # -- data ----------------------------------------------------------------
-    def _on_reference(self, msg: JointTrajectory) -> None:
-        chunk = self.references.read(msg)
+    def _on_reference(self, data: bytes) -> None:
+        chunk = self.references.read(data)
         if chunk is None:
             return
         self.reference.add(*chunk)
@@ -117,9 +119,9 @@ class ControllerNode(Node):
                 self._waiting = sample
             return
         self.reference.discard_before(index)  # never asked for again, whatever follows
-        if code == answer.FAILED:
-            self.get_logger().error(f"sample {index}: {rules.error}", throttle_duration_sec=1.0)
-            return
+        if code == answer.FAILED:  # a diverged observer or law: the run ends, naming it
+            raise ros.StopNode(1, f"sample {index} (t = {index * self.dt:.3f} s): "
+                                  f"{type(rules.error).__name__}: {rules.error}")
         sec, nanosec = divmod(index * self.dt_ns, 1_000_000_000)
         self._command = self._encoder.encode(sec, nanosec, (), (), rules.torque)
         self.command_pub.publish(self._command)
@@ -162,8 +164,7 @@ class ControllerNode(Node):
                                         "reason": self.safety.fault}
                                        if self.safety.fault else None),
                       "refused_messages": dict(self.guard.refused),
-                      "refused_references": self.references.refused,
-                      "dropped_messages": self.hot_path.handler_errors}
+                      "refused_references": self.references.refused}
         response.success, response.message = True, json.dumps(status)
         return response
 

@@ -44,7 +44,7 @@ class MetricsNode(Node):
         self.lock = threading.Lock()
         self.hot_path = ros.HotPath(self, poll_period=0.01)  # off the critical path: batch
         self.hot_path.subscribe(JointTrajectory, "/exo/reference", self._on_reference,
-                                ros.REFERENCE_QOS, raw=False)
+                                ros.REFERENCE_QOS)
         self.hot_path.subscribe(JointState, "/joint_states", self._on_state, ros.STATE_QOS)
         self.create_service(Trigger, "~/indices", self._on_indices)
         self.diagnostics_pub = ros.diagnostics_publisher(self, self._on_diagnostics_timer)
@@ -53,8 +53,8 @@ class MetricsNode(Node):
         if name == "publish_period":
             self.publish_every = max(1, int(round(value / self.dt)))
 
-    def _on_reference(self, msg: JointTrajectory) -> None:
-        chunk = self.references.read(msg)
+    def _on_reference(self, data: bytes) -> None:
+        chunk = self.references.read(data)
         if chunk is not None:
             with self.lock:
                 self.stream.add_reference(*chunk)

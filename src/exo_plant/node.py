@@ -12,6 +12,13 @@ exo_plant.stepping's. Refused commands are counted, never applied, and reported 
 is known (``initial_state: reference``: the first sample of /exo/reference), ``~/resume``
 from a hold, ``~/timing`` (exo_plant.timing's figures, JSON).
 
+Safe torque off on the way out, whatever ends the process (the end of the run, SIGINT,
+SIGTERM, the parent gone, a fault, a failed callback): :meth:`PlantNode.safe_stop`
+integrates one more period with the torque off and publishes that sample (effort 0,
+stamped after the last one), and ``exo_plant: torque`` on /diagnostics says "safe torque
+off: REASON", as ros2_control's controllers command zero on deactivation. A plant
+whose run never started publishes the diagnostics only (no torque was ever applied).
+
 Run: ``python -m exo_plant.node --ros-args --params-file config/exo_defaults.yaml``.
 """
 from __future__ import annotations
@@ -20,7 +27,7 @@ import json
 import threading
 import time
 
-from diagnostic_msgs.msg import DiagnosticArray
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
@@ -67,7 +74,8 @@ class PlantNode(Node):
             self.start_point = (self.config.initial_position, self.config.initial_velocity)
         else:
             self._reference_sub = self.create_subscription(
-                JointTrajectory, "/exo/reference", self._on_reference, ros.REFERENCE_QOS)
+                JointTrajectory, "/exo/reference", self._on_reference, ros.REFERENCE_QOS,
+                raw=True)
         self.state_pub = ros.hot_publisher(self, JointState, "/joint_states", ros.STATE_QOS)
         self.clock_pub = self.create_publisher(Clock, "/clock", ros.CLOCK_QOS)
         self.hot_path = ros.HotPath(self)
@@ -77,6 +85,8 @@ class PlantNode(Node):
             self.create_service(Trigger, service, handler)
         self.diagnostics_pub = ros.diagnostics_publisher(self, self._on_diagnostics_timer)
         self._encoder, self._clock_msg, self._timer = JointStateEncoder(JOINTS), Clock(), None
+        self._started = False  # sample 0 was published
+        self._ended: str | None = None  # why the run ended, once it has
 
     def _on_parameter(self, name: str, value) -> None:
         if name == "lockstep.command_timeout":
@@ -90,8 +100,8 @@ class PlantNode(Node):
                 self.rules.hold_at(value)
 
     # -- start and end -------------------------------------------------------
-    def _on_reference(self, msg: JointTrajectory) -> None:
-        chunk = None if self.start_point is not None else self.references.read(msg)
+    def _on_reference(self, data: bytes) -> None:
+        chunk = None if self.start_point is not None else self.references.read(data)
         if chunk is not None and chunk[0] == 0 and chunk[1]:
             self.start_point = at_rest_on(chunk[1][0])
 
@@ -110,6 +120,7 @@ class PlantNode(Node):
 
     def _start(self) -> str:
         self.sim.reset(*self.start_point)
+        self._started = True
         if self._reference_sub is not None:
             self.destroy_subscription(self._reference_sub)
             self._reference_sub = None
@@ -130,7 +141,9 @@ class PlantNode(Node):
                                 else "not holding")
         return response
 
-    def _finish(self) -> None:
+    def _finish(self, reason: str = "end of the run") -> None:
+        if self._ended is None:
+            self._ended = reason
         self.rules.stop()
         if self._timer is not None:
             # cancel, not destroy: the timer may belong to the other thread's wait set;
@@ -141,16 +154,52 @@ class PlantNode(Node):
             self._timer = None
 
     def _stop(self, reason: str) -> ros.StopNode:
-        self._finish()
+        self._finish(reason)
         return ros.StopNode(1, f"{reason}; ending the run")
 
+    def safe_stop(self, reason: str) -> None:
+        """The last act of the process (run_node calls it, whatever ends it): torque off,
+        one period integrated without torque and published, and why on /diagnostics.
+        ``reason`` is run_node's (a signal's name, the parent gone, a failure); the run's
+        own end, when it came first, is the reason given."""
+        with self.lock:
+            self._finish(reason)
+            why, sim = self._ended, self.sim
+            held = ""
+            if self._started:
+                sim.torque_off()
+                try:
+                    sim.step(0.0, 0.0)
+                except StateDivergedError as err:  # not even without torque: nothing to show
+                    held = f"; no sample published: {err}"
+                else:
+                    self._publish_state(sim.applied)
+            else:
+                held = "; the run had not started"
+            message = f"safe torque off: {why}"
+            level = DiagnosticStatus.OK if why == "end of the run" else DiagnosticStatus.ERROR
+            report = DiagnosticArray(status=[DiagnosticStatus(
+                level=level, name="exo_plant: torque", hardware_id="exo_plant",
+                message=message + held,
+                values=[KeyValue(key="reason", value=why),
+                        KeyValue(key="sample", value=str(sim.k) if self._started else "")])])
+            ros.set_stamp(report.header.stamp, sim.k, self.dt_ns)
+        self.diagnostics_pub.publish(report)
+        if level == DiagnosticStatus.OK:
+            self.get_logger().info(f"{message} at sample {sim.k}{held}")
+        else:
+            self.get_logger().error(f"{message} at sample {sim.k}{held}")
+
     # -- the run -------------------------------------------------------------
-    def _publish_state(self) -> None:
+    def _publish_state(self, effort=None) -> None:
+        """Publish the current sample; ``effort`` defaults to the rules' applied torque."""
         sim = self.sim
         measured = sim.measured
         sec, nanosec = divmod(sim.k * self.dt_ns, 1_000_000_000)
+        if effort is None:
+            effort = self.rules.applied
         self.state_pub.publish(self._encoder.encode(
-            sec, nanosec, measured[:2], measured[2:], self.rules.applied))
+            sec, nanosec, measured[:2], measured[2:], effort))
         self.timing.published(sim.k, time.perf_counter())
         if sim.k % self.clock_every == 0 or sim.k == self.rules.samples - 1:
             self._publish_clock()

@@ -8,7 +8,8 @@ output (the command itself when the actuator is ideal), which /joint_states repo
 
 Lockstep (:class:`LockstepRules`): the command for the sample published last advances the
 plant, and ``command`` says what follows: ``PUBLISH`` the new sample, ``HOLD`` at it, or
-``FINISHED`` (the run's last sample was integrated). A command for a later sample, or for the
+``FINISHED`` (the command answers the run's last sample: nothing more is integrated; what
+follows the run is the node's safe torque off). A command for a later sample, or for the
 sample held at (not published yet), is ``AHEAD``; one older than the sample before it
 ``BACKWARDS`` (an answer to the sample before is the controller answering a resent sample
 again: ``IGNORED``). While it waits, ``watch(now)`` says ``RESEND`` after
@@ -21,8 +22,9 @@ wake-up at ``now`` integrates every due sample (``due(now)`` of them, a catch-up
 stall), each with the newest command unless the watchdog, judging at that sample's due
 time, cuts the torque to zero (safe torque off: the actuator's output is zero at once,
 whatever its lag or delay line held; ``step`` says how the torque changed; ``finished``
-whether the run's last sample was integrated). A plant more than MAX_LAG_S behind its
-schedule (``FELL_BEHIND``) ends the run instead of publishing the whole gap in one burst.
+whether the run is over: the wake-up due after the run's last sample integrates nothing).
+A plant more than MAX_LAG_S behind its schedule (``FELL_BEHIND``) ends the run instead of
+publishing the whole gap in one burst.
 
 Times are seconds on one monotonic clock, passed in: nothing here reads a clock or logs.
 Codes are small ints; torques are (hip, knee) tuples.
@@ -89,12 +91,12 @@ class LockstepRules:
     def command(self, index: int, torque: tuple[float, float], now: float) -> int:
         """A valid command for sample ``index`` arrived at ``now``."""
         if index == self.awaiting:
-            self._step(torque[0], torque[1])
-            self.applied = self.sim.applied
-            k = index + 1  # the sample just integrated
+            k = index + 1  # the sample this command integrates
             if k >= self.samples:
                 self.stop()
                 return FINISHED
+            self._step(torque[0], torque[1])
+            self.applied = self.sim.applied
             if k == self.hold_index:
                 self.held = True
                 self.hold_index = -1
@@ -216,6 +218,9 @@ class RealtimeRules:
         index = self.latest_index
         deadline = self.schedule.deadline(answered + 1)
         self.timing.tick(now, deadline, fresh=index == answered)
+        if answered + 1 >= self.samples:  # the run's last sample is out
+            self.stop()
+            return KEPT
         why = self.watchdog.verdict(deadline, self.latest_time, answered, index)
         if why is None:
             torque = self.latest_torque
@@ -230,8 +235,6 @@ class RealtimeRules:
             self.torque_off = True
         sim.step(torque[0], torque[1])
         self.applied = sim.applied
-        if sim.k >= self.samples:
-            self.stop()
         return change
 
     def describe(self, change: int) -> str:

@@ -8,6 +8,9 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
+
+from exo_common.cdr import CdrError, decode_joint_trajectory, decode_trajectory_head
 from exo_common.errors import ExoError
 from exo_common.stamps import JOINTS, sample_index
 
@@ -69,3 +72,43 @@ def reference_samples(msg, dt_ns: int) -> tuple[int, list[tuple]]:
             raise MalformedReference(f"point {i} has a value that is not finite")
         samples.append(sample)
     return start, samples
+
+
+# A point of [hip, knee] positions, velocities and accelerations and no effort, as CDR lays
+# it out from a payload offset that is 4 mod 8 (where the points of a chunk with an empty
+# frame_id and the joints hip and knee begin): every point is then 80 bytes.
+_POINT = np.dtype({
+    "names": ["n_positions", "positions", "n_velocities", "velocities", "n_accelerations",
+              "accelerations", "n_effort", "sec", "nanosec"],
+    "formats": ["<u4", ("<f8", 2), "<u4", ("<f8", 2), "<u4", ("<f8", 2), "<u4", "<i4", "<u4"],
+    "offsets": [0, 4, 20, 28, 44, 52, 68, 72, 76], "itemsize": 80})
+
+
+def reference_samples_from_cdr(data: bytes, dt_ns: int) -> tuple[int, list[tuple]]:
+    """:func:`reference_samples` of a JointTrajectory's CDR bytes, with the same result and
+    the same refusals (MalformedReference; CdrError for bytes that are no JointTrajectory).
+
+    The points of the trajectory node's chunks are read at once as an array (a
+    500-point chunk in a tenth of a millisecond); any other layout, and any chunk that
+    fails a check, is read point by point, where the check names what is wrong."""
+    try:
+        header, names, count, offset = decode_trajectory_head(data)
+    except CdrError as err:
+        raise MalformedReference(f"not a JointTrajectory: {err}") from None
+    end = offset + count * _POINT.itemsize
+    if names == list(JOINTS) and (offset - 4) % 8 == 4 and end <= len(data):
+        points = np.frombuffer(data, _POINT, count, offset)
+        time_ns = points["sec"].astype(np.int64) * 1_000_000_000 + points["nanosec"]
+        values = np.column_stack([points["positions"][:, 0], points["velocities"][:, 0],
+                                  points["accelerations"][:, 0], points["positions"][:, 1],
+                                  points["velocities"][:, 1], points["accelerations"][:, 1]])
+        if ((points["n_positions"] == 2).all() and (points["n_velocities"] == 2).all()
+                and (points["n_accelerations"] == 2).all() and (points["n_effort"] == 0).all()
+                and ((time_ns + dt_ns // 2) // dt_ns == np.arange(count)).all()
+                and np.isfinite(values).all()):
+            stamp = header.stamp
+            return sample_index(stamp.sec, stamp.nanosec, dt_ns), list(map(tuple, values.tolist()))
+    try:
+        return reference_samples(decode_joint_trajectory(data), dt_ns)
+    except CdrError as err:
+        raise MalformedReference(f"not a JointTrajectory: {err}") from None

@@ -13,7 +13,7 @@ from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 from exo_common.ros import set_stamp
 from exo_common.stamps import JOINTS
 
-from .buffer import MalformedReference, reference_samples
+from .buffer import MalformedReference, reference_samples_from_cdr
 
 JOINT_NAMES = list(JOINTS)
 
@@ -43,10 +43,11 @@ class ReferenceReader:
         self.logger = logger
         self.refused = 0
 
-    def read(self, msg: JointTrajectory) -> tuple[int, list[tuple]] | None:
-        """(first sample index, samples), or None if refused."""
+    def read(self, data: bytes) -> tuple[int, list[tuple]] | None:
+        """(first sample index, samples) of a serialized message (a raw subscription's),
+        or None if refused."""
         try:
-            start, samples = reference_samples(msg, self.dt_ns)
+            start, samples = reference_samples_from_cdr(data, self.dt_ns)
         except MalformedReference as err:
             self.refused += 1
             self.logger.warning(f"ignored /exo/reference message: {err}",

@@ -121,23 +121,25 @@ def test_what_exo_run_sets_for_each_run_is_what_a_scenario_file_may_not_set():
     assert run_file - defaults == set(SET_BY_EXO_RUN)
 
 
-def test_the_bag_holds_8000_joint_states_1_ms_apart(recorded):
+def test_the_bag_holds_8000_joint_states_1_ms_apart_then_the_safe_torque_off(recorded):
     _, bag = recorded
     (path,) = bag.glob("*.mcap")
-    stamps, torques = [], 0
+    stamps, efforts, torques = [], [], 0
     with open(path, "rb") as stream:
         reader = make_reader(stream, decoder_factories=[DecoderFactory()])
         for _schema, channel, _message, msg in reader.iter_decoded_messages(
                 topics=["/joint_states", "/joint_command"]):
             if channel.topic == "/joint_states":
                 stamps.append(msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec)
+                efforts.append(tuple(msg.effort))
                 assert list(msg.name) == ["hip", "knee"] and len(msg.effort) == 2
             else:
                 torques += 1
-    assert len(stamps) == 8000 and torques == 8000
+    # the run's 8000 samples, and sample 8000: the plant's way out, a period without torque
+    assert stamps == list(range(0, 8001 * 1_000_000, 1_000_000)) and torques == 8000
+    assert efforts[-1] == (0.0, 0.0) and efforts[-2] != (0.0, 0.0)
     assert recorded[0]["bag_complete"] and recorded[0]["bag_messages"]["/exo/eso"] == 8000
-    assert all(b - a == 1_000_000 for a, b in zip(stamps, stamps[1:], strict=False))
-    assert stamps[0] == 0
+    assert recorded[0]["bag_messages"]["/joint_states"] == 8001
 
 
 def test_the_bag_is_rosbag2_version_9_in_mcap(recorded):
@@ -146,7 +148,7 @@ def test_the_bag_is_rosbag2_version_9_in_mcap(recorded):
     assert (info["version"], info["storage_identifier"]) == (9, "mcap")
     topics = {t["topic_metadata"]["name"]: t["message_count"]
               for t in info["topics_with_message_count"]}
-    assert topics["/joint_states"] == 8000
+    assert topics["/joint_states"] == 8001  # the run's samples and the safe torque off
     assert {"/exo/reference", "/joint_command", "/exo/metrics", "/clock"} <= set(topics)
 
 
@@ -395,6 +397,36 @@ def test_in_realtime_a_killed_controller_gives_zero_torque_before_the_run_stops(
     assert "safe torque off" in plant_log
 
 
+@pytest.mark.parametrize("recorded", [False, True], ids=["no_bag", "bag"])
+def test_in_realtime_a_killed_controller_gives_a_bystander_zero_torque_within_the_timeout(
+        tmp_path, recorded):
+    """From outside the run: the plant's zero-torque sample reaches another process within
+    command_timeout (20 ms) + 2 ticks of sample time after the last command (the watchdog's
+    cut, or the plant's safe stop, whichever comes first), with its reason."""
+    from exo_bringup.domain import lease_domain
+    from tests.rosutil import Bystander
+
+    lease = lease_domain({})
+    lease.release()  # exo run takes it from the environment and holds it
+    bystander = Bystander(lease.domain_id)
+    try:
+        bag = ("--bag", str(tmp_path / "bag")) if recorded else ()
+        process = _start_exo_run(tmp_path, "--mode", "realtime", *bag,
+                                 env=dict(os.environ, ROS_DOMAIN_ID=str(lease.domain_id)))
+        assert bystander.commands and len(bystander.states) > 100, "the bystander saw no run"
+        _kill_controller(process, tmp_path)
+    finally:
+        bystander.close()
+    last_command = max(stamp for stamp, _ in bystander.commands)
+    states = bystander.states
+    assert any(effort != (0.0, 0.0) for stamp, effort in states if stamp <= last_command)
+    zero = [stamp for stamp, effort in states if stamp > last_command and effort == (0.0, 0.0)]
+    assert zero, "no zero-torque sample reached the bystander"
+    assert zero[0] <= last_command + (20 + 2) * 10**6
+    reasons = [s.message for s in bystander.statuses if s.name == "exo_plant: torque"]
+    assert len(reasons) == 1 and reasons[0].startswith("safe torque off: "), reasons
+
+
 def test_sigterm_stops_the_run_and_every_node(tmp_path):
     process = _start_exo_run(tmp_path)
     process.send_signal(signal.SIGTERM)
@@ -411,8 +443,11 @@ def test_ctrl_c_stops_the_run_and_its_bag_stays_readable(tmp_path):
     assert process.returncode == 128 + signal.SIGINT
     assert "interrupted (SIGINT)" in stderr and "Traceback" not in stderr
     assert _children_of(tmp_path / "out") == []
-    stamps = [stamp for stamp, _ in _bag_joint_states(tmp_path / "bag")]
+    states = _bag_joint_states(tmp_path / "bag")
+    stamps = sorted({stamp for stamp, _ in states})  # a lockstep plant resends while it waits
     assert len(stamps) > 100 and stamps == list(range(0, len(stamps) * 10**6, 10**6))
+    assert [stamp for stamp, _ in states] == sorted(stamp for stamp, _ in states)
+    assert states[-1][1] == (0.0, 0.0)  # the plant's safe torque off, stopped last
 
 
 def test_a_killed_exo_run_leaves_no_node_behind(tmp_path):

@@ -64,3 +64,23 @@ def test_the_recorder_takes_a_log_time_only_from_a_valid_stamp(sec, nanosec, exp
 
 def test_the_recorder_takes_no_log_time_from_bytes_too_short_for_a_stamp():
     assert stamp_ns(b"\x00\x01\x00\x00junk") is None
+
+
+def test_a_joint_trajectory_decodes_as_rclpy_serialized_it():
+    from builtin_interfaces.msg import Duration
+    from rclpy.serialization import serialize_message
+    from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+
+    from exo_common.cdr import decode_joint_trajectory
+
+    msg = JointTrajectory(joint_names=["hip", "knee", "ankle"])
+    msg.header.frame_id = "leg"
+    msg.header.stamp.sec, msg.header.stamp.nanosec = 3, 250
+    msg.points = [JointTrajectoryPoint(positions=[1.5, -2.0, 0.125], velocities=[],
+                                       accelerations=[4.0], effort=[0.5, 0.25],
+                                       time_from_start=Duration(sec=1, nanosec=9))]
+    decoded = decode_joint_trajectory(serialize_message(msg))
+    assert decoded.header.stamp == (3, 250) and decoded.header.frame_id == "leg"
+    assert decoded.joint_names == ["hip", "knee", "ankle"]
+    (point,) = decoded.points
+    assert point == ((1.5, -2.0, 0.125), (), (4.0,), (0.5, 0.25), (1, 9))

@@ -1,5 +1,8 @@
-"""HotPath in-process: a handler that raises is counted and the node goes on."""
+"""HotPath in-process: a handler's exception ends spin; a stop request ends it too."""
+import threading
+
 import pytest
+import rclpy
 from sensor_msgs.msg import JointState
 
 from exo_common.ros import STATE_QOS, HotPath
@@ -8,21 +11,36 @@ from tests.rosutil import state_message
 pytestmark = pytest.mark.ros
 
 
-def test_a_failing_handler_is_logged_and_the_node_goes_on(graph):
-    node = graph.node("failing")
-    node.hot_path = HotPath(node)
+def _hot_path_with_a_publisher(graph, handler):
+    node = graph.add(rclpy.create_node("served", context=graph.context), serve_hot_path=False)
+    hot_path = HotPath(node)
+    hot_path.subscribe(JointState, "/joint_states", handler, STATE_QOS)
+    states = graph.node("tester").create_publisher(JointState, "/joint_states", STATE_QOS)
+    assert graph.spin_until(lambda: states.get_subscription_count() > 0)
+    return hot_path, states
+
+
+def test_a_failing_handler_ends_spin_with_its_exception(graph):
     seen = []
 
     def handler(data):
         seen.append(data)
-        if len(seen) == 1:
-            raise RuntimeError("bad message")
+        raise RuntimeError("bad message")
 
-    node.hot_path.subscribe(JointState, "/joint_states", handler, STATE_QOS)
-    test = graph.node("tester")
-    states = test.create_publisher(JointState, "/joint_states", STATE_QOS)
-    graph.spin_until(lambda: states.get_subscription_count() > 0)
+    hot_path, states = _hot_path_with_a_publisher(graph, handler)
     states.publish(state_message(0, (0.0, 0.0)))
     states.publish(state_message(1, (0.0, 0.0)))
-    assert graph.spin_until(lambda: len(seen) == 2)
-    assert node.hot_path.handler_errors == 1
+    stop = threading.Event()
+    threading.Timer(10.0, stop.set).start()  # the test cannot hang
+    with pytest.raises(RuntimeError, match="bad message"):
+        hot_path.spin(stop)
+    stop.set()
+    assert len(seen) == 1  # the second message is not served after the failure
+
+
+def test_spin_returns_once_stop_is_set(graph):
+    hot_path, _ = _hot_path_with_a_publisher(graph, lambda data: None)
+    stop = threading.Event()
+    threading.Timer(0.2, stop.set).start()
+    hot_path.spin(stop)
+    assert stop.is_set()

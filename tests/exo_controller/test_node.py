@@ -8,7 +8,7 @@ from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
 
 from exo_common.cdr import decode_joint_state
-from exo_common.ros import COMMAND_QOS, REFERENCE_QOS, STATE_QOS, StartRefused
+from exo_common.ros import COMMAND_QOS, REFERENCE_QOS, STATE_QOS, StartRefused, StopNode
 from exo_controller.adrc import AdrcController, ControllerConfig
 from exo_controller.node import ControllerNode
 from exo_trajectory.messages import reference_message
@@ -210,3 +210,16 @@ def test_a_non_finite_reference_is_refused_and_never_used(graph):
     graph.spin_until(lambda: states.get_subscription_count() > 0)
     states.publish(state_message(0, (0.5, -0.1)))
     assert not graph.spin_until(lambda: commands, timeout=0.3)  # no reference for sample 0
+
+
+def test_a_diverging_observer_ends_the_node_naming_the_divergence(graph):
+    # (the range-of-motion limits are not enforced by default: the state reaches the observer)
+    _, _, states, reference, commands = _controller_rig(graph)
+    reference.publish(reference_message(PROFILE, 0, 10, 0.001, DT_NS))
+    assert graph.spin_until(lambda: states.get_subscription_count() > 0)
+    states.publish(state_message(0, (0.5, -0.1)))
+    assert graph.spin_until(lambda: len(commands) == 1)
+    states.publish(state_message(1, (1e306, -0.1)))  # finite; the observer overflows
+    with pytest.raises(StopNode, match=r"sample 1 \(t = 0\.001 s\): DivergenceError: "):
+        graph.spin_until(lambda: False, timeout=5.0)
+    assert len(commands) == 1  # no command for the sample it could not compute

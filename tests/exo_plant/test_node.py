@@ -15,7 +15,15 @@ from exo_common.ros import CLOCK_QOS, COMMAND_QOS, REFERENCE_QOS, STATE_QOS, Sta
 from exo_plant.node import PlantNode
 from exo_trajectory.messages import reference_message
 from exo_trajectory.profiles import CgaPaper
-from tests.rosutil import DT_NS, call_trigger, collect, raw_state, stamp_ns, state_message
+from tests.rosutil import (
+    DT_NS,
+    call_trigger,
+    collect,
+    diagnostics,
+    raw_state,
+    stamp_ns,
+    state_message,
+)
 
 pytestmark = pytest.mark.ros
 
@@ -152,7 +160,15 @@ def _realtime_plant(graph):
     plant = graph.add(PlantNode(context=graph.context, parameter_overrides=[
         Parameter("mode", value="realtime"), Parameter("initial_state", value="explicit"),
         Parameter("duration", value=5.0)]), serve_hot_path=False)
-    ticking = threading.Thread(target=plant.hot_path.spin, daemon=True)
+    failures = []
+
+    def tick():
+        try:
+            plant.hot_path.spin()
+        except Exception as err:  # a failed tick ends the loop: the test fails on it
+            failures.append(err)
+
+    ticking = threading.Thread(target=tick, daemon=True)
     ticking.start()
     try:
         yield plant, graph.node("tester")
@@ -160,6 +176,9 @@ def _realtime_plant(graph):
         graph.context.try_shutdown()
         ticking.join(timeout=2.0)
     assert not ticking.is_alive()
+    # torque off and restored are logged without a failing tick (rclpy refuses a second
+    # severity at one call site: such a tick integrated a sample it never published)
+    assert failures == []
 
 
 def test_the_realtime_watchdog_cuts_the_torque_without_fresh_commands(graph):
@@ -210,6 +229,50 @@ def test_the_watchdog_releases_on_a_fresh_command_and_catches_a_lagging_one(grap
         ticks = plant.timing.watchdog_ticks
         assert graph.spin_until(lambda: plant.timing.watchdog_ticks > ticks + 10, timeout=2.0)
         assert plant.rules.applied == (0.0, 0.0)  # never the 9 N m meant for a state long gone
-        # torque off, restored and off again were logged without a failing tick (a failed
-        # tick integrates a sample it never publishes)
-        assert plant.hot_path.handler_errors == 0
+
+
+def _torque_reports(test):
+    return diagnostics(test, "exo_plant: torque")
+
+
+def test_the_safe_stop_publishes_a_zero_torque_sample_after_the_last_and_its_reason(graph):
+    plant, test, states, commands = _lockstep_plant(graph, duration=1.0)
+    reports = _torque_reports(test)
+    for k in range(3):
+        commands.publish(state_message(k, (0.0, 0.0), (5.0, -2.0)))
+        assert graph.spin_until(lambda k=k: stamp_ns(states[-1]) == (k + 1) * DT_NS)
+    plant.safe_stop("SIGINT")
+    assert graph.spin_until(lambda: stamp_ns(states[-1]) == 4 * DT_NS and reports)
+    *_, effort = decode_joint_state(states[-1])
+    assert decode_joint_state(states[-2])[-1] == (5.0, -2.0) and effort == (0.0, 0.0)
+    assert reports[0].message == "safe torque off: SIGINT"
+    assert reports[0].level == reports[0].ERROR
+    assert not plant.rules.running  # a command now moves nothing
+    commands.publish(state_message(4, (0.0, 0.0), (5.0, -2.0)))
+    assert not graph.spin_until(lambda: len(states) > 5, timeout=0.3)
+
+
+def test_after_the_run_the_safe_stop_gives_the_end_of_the_run_as_its_reason(graph):
+    plant, test, states, commands = _lockstep_plant(graph)  # 10 samples
+    reports = _torque_reports(test)
+    for k in range(10):
+        commands.publish(state_message(k, (0.0, 0.0), (5.0, -2.0)))
+    assert graph.spin_until(lambda: plant.rules.finished and stamp_ns(states[-1]) == 9 * DT_NS)
+    assert plant.sim.k == 9  # the run's last sample; nothing integrated after it
+    plant.safe_stop("SIGINT")
+    assert graph.spin_until(lambda: stamp_ns(states[-1]) == 10 * DT_NS and reports)
+    assert decode_joint_state(states[-1])[-1] == (0.0, 0.0)
+    assert reports[0].message == "safe torque off: end of the run"
+    assert reports[0].level == reports[0].OK
+
+
+def test_a_plant_that_never_started_reports_its_safe_stop_without_a_sample(graph):
+    plant = graph.add(PlantNode(context=graph.context))
+    test = graph.node("tester")
+    states = collect(test, JointState, "/joint_states", STATE_QOS, raw=True)
+    reports = _torque_reports(test)
+    graph.spin_until(lambda: plant.diagnostics_pub.get_subscription_count() > 0)
+    plant.safe_stop("SIGTERM")
+    assert graph.spin_until(lambda: reports)
+    assert reports[0].message == "safe torque off: SIGTERM; the run had not started"
+    assert states == []

@@ -83,7 +83,7 @@ def test_the_last_sample_ends_the_run():
     rules = _lockstep(samples=3)
     assert [rules.command(k, TORQUE, 0.0) for k in range(3)] == [
         stepping.PUBLISH, stepping.PUBLISH, stepping.FINISHED]
-    assert rules.finished and not rules.running and rules.sim.k == 3
+    assert rules.finished and not rules.running and rules.sim.k == 2  # nothing integrated after
     assert rules.command(3, TORQUE, 0.0) == stepping.IGNORED
     assert rules.watch(100.0, RESEND, TIMEOUT) == stepping.IGNORED
 
@@ -268,8 +268,9 @@ def test_a_plant_more_than_max_lag_behind_its_schedule_ends_the_run():
 
 def test_the_last_realtime_sample_ends_the_run():
     rules = _realtime(samples=3)
-    assert len(_wake(rules, ORIGIN + 0.0052)) == 2  # samples 2 and 3, not 4
-    assert rules.finished and rules.sim.k == 3
+    # sample 2 integrated, then the wake-up due after the last sample (2) integrates nothing
+    assert len(_wake(rules, ORIGIN + 0.0052)) == 2
+    assert rules.finished and rules.sim.k == 2
     assert rules.command(3, TORQUE, ORIGIN + 0.0053) == stepping.IGNORED
     assert rules.due(ORIGIN + 0.0062) == 0  # a wake-up after the end steps nothing
 

@@ -417,7 +417,19 @@ class _GraphRun:
     def _start(self) -> None:
         """Call /exo_plant/start until it succeeds. Just after discovery a reply can be
         lost (the server may not yet see this client's reply reader), so a request that
-        gets no answer within a second is sent again; start is idempotent."""
+        gets no answer within a second is sent again; start is idempotent.
+
+        In realtime, the plant starts only once the controller holds the reference: its
+        first chunk reaches a controller that has just matched the trajectory's writer
+        a moment later (0.75 s was seen), and the plant would not wait for it."""
+        if self.request.mode == "realtime":
+            deadline = time.perf_counter() + CONNECT_TIMEOUT
+            while not json.loads(self.trigger(self.status_client).message)[
+                    "reference_samples_held"]:
+                if time.perf_counter() > deadline:
+                    raise GraphError("exo_controller has no /exo/reference sample "
+                                     f"{CONNECT_TIMEOUT:g} s after start-up")
+                self.spin(0.01)
         deadline = time.perf_counter() + 10.0
         while True:
             try:

@@ -223,11 +223,14 @@ class HotPath:
                             time.sleep(self.poll_period)
                         if not context.ok() or stop.is_set():
                             return  # asked to stop while waiting: serve nothing more
+                        # messages first: a command that came with the timer's wake-up is
+                        # the one that tick is for (taken after, the tick applied the
+                        # command before it: a stale-command tick)
+                        self.take_all()
                         for i, timer in enumerate(timers):
                             if wait_set.timer_ready(i):
                                 rclpy_private.call_timer(timer)
                                 timer.callback()
-                        self.take_all()
         except Exception:
             if context.ok():
                 raise

@@ -19,9 +19,9 @@ structural ones (``b0_mode``, ``eso.discretization``, ``torque_limit``, the nomi
 and its mismatch, dt) can be changed the same way, by parameter name (``pid.ki``). A
 refused value leaves the running law untouched.
 ``~/status`` (std_srvs/Trigger) returns the law, the samples answered and the
-saturated samples per joint as JSON. A computation that fails (a diverged observer or
-law: exo_controller.answer's FAILED) ends the node with status 1 and its reason; the
-plant's watchdog then takes the torque off.
+saturated samples per joint and the reference samples it holds as JSON. A computation
+that fails (a diverged observer or law: exo_controller.answer's FAILED) ends the node
+with status 1 and its reason; the plant's watchdog then takes the torque off.
 """
 from __future__ import annotations
 
@@ -164,7 +164,8 @@ class ControllerNode(Node):
                                         "reason": self.safety.fault}
                                        if self.safety.fault else None),
                       "refused_messages": dict(self.guard.refused),
-                      "refused_references": self.references.refused}
+                      "refused_references": self.references.refused,
+                      "reference_samples_held": len(self.reference)}
         response.success, response.message = True, json.dumps(status)
         return response
 

@@ -1,5 +1,6 @@
 """HotPath in-process: a handler's exception ends spin; a stop request ends it too."""
 import threading
+import time
 
 import pytest
 import rclpy
@@ -44,3 +45,21 @@ def test_spin_returns_once_stop_is_set(graph):
     threading.Timer(0.2, stop.set).start()
     hot_path.spin(stop)
     assert stop.is_set()
+
+
+def test_a_message_ready_with_a_timer_is_served_before_the_timer(graph):
+    """A command that came with the plant's tick is the one that tick applies."""
+    served = []
+    stop = threading.Event()
+    hot_path, states = _hot_path_with_a_publisher(graph, lambda data: served.append("message"))
+
+    def tick():
+        served.append("timer")
+        stop.set()
+
+    hot_path.timer(0.2, tick)
+    states.publish(state_message(0, (0.0, 0.0)))
+    time.sleep(0.5)  # the message is queued and the timer is due: one wake-up has both
+    threading.Timer(10.0, stop.set).start()
+    hot_path.spin(stop)
+    assert served == ["message", "timer"]

@@ -7,7 +7,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: setup demo test test-fast mutation bench clean
+.PHONY: setup demo test test-fast test-stress mutation bench clean
 
 setup: $(STAMP)
 
@@ -30,6 +30,12 @@ test-fast: $(STAMP)
 	    $(BIN)/python -m pytest -q -m "not ros" -n 2; status=$$?; \
 	if [ -s $(TRIPWIRE) ]; then echo "ROS started in make test-fast:"; cat $(TRIPWIRE); exit 1; fi; \
 	exit $$status
+
+# The whole suite on a fresh clone of HEAD with two CPU-bound processes beside it (which it
+# starts and stops), RUNS runs in a row (default 3), stopping at the first failure.
+RUNS ?= 3
+test-stress:
+	RUNS=$(RUNS) bash tools/test-stress.sh
 
 # Mutation testing of the modules in pyproject.toml [tool.mutmut] only_mutate, against the
 # fast tests it names; a fresh run each time. MUTANTS narrows it (e.g. MUTANTS='exo_plant.model.*'),

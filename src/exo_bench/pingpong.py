@@ -13,8 +13,13 @@ lockstep ceiling). How both ends serve their subscription (``loop``):
   and in a subprocess with a hard timeout (``--measure``).
 
 With a ``period`` the pings are not sent back to back but one per period from a
-HotPath timer, as the realtime plant sends its samples: the round-trip times
-are then the floor of the realtime state-to-command latency, wake-ups included.
+HotPath timer, as the realtime plant sends its samples: ping k is due at k periods on
+the schedule of the first wake-up, and a wake-up sends every ping that is due (a late
+wake-up catches up, as the plant's does). The round-trip times are then the floor of
+the realtime state-to-command latency, wake-ups included, and a pong that comes back
+after the next ping went out (``late_by_schedule``) is the floor of the plant's
+stale-command ticks (a command that came after the next sample's tick). ``late`` counts
+the round trips over a period.
 Each measurement also times the echo process from its start until both topics
 are matched (``connect_s``), the floor of the graph's start-up.
 
@@ -35,7 +40,7 @@ import threading
 import time
 
 from exo_common.errors import ExoError
-from exo_plant.timing import percentiles
+from exo_plant.timing import TickSchedule, percentiles
 
 PING, PONG = "/exo_bench/ping", "/exo_bench/pong"
 HOPS_PER_ROUND_TRIP = 2  # the ping out, the pong back
@@ -172,10 +177,13 @@ def measure(seconds: float, loop: str = "hot_path", warmup: float = 0.5,
 
             encoder = JointStateEncoder()
             paced_sent: dict[int, float] = {}
+            pong_at: dict[int, float] = {}
+            schedule: list[TickSchedule] = []
 
             def on_paced_pong(data):
                 now = time.perf_counter()
                 sequence = decode_joint_state(data)[0]
+                pong_at[sequence] = now
                 if window["start"] <= paced_sent[sequence] < window["end"]:
                     times.append(now - paced_sent[sequence])
 
@@ -184,9 +192,12 @@ def measure(seconds: float, loop: str = "hot_path", warmup: float = 0.5,
                 if now >= window["end"] + 0.1:
                     context.try_shutdown()
                     return
-                sequence = len(paced_sent)
-                paced_sent[sequence] = now
-                ping.publish(encoder.encode(sequence, 0, (0.1, 0.2), (0.3, 0.4), (5.0, 6.0)))
+                if not schedule:
+                    schedule.append(TickSchedule(now, period))
+                for sequence in range(len(paced_sent), schedule[0].due(now) + 1):
+                    paced_sent[sequence] = now
+                    ping.publish(encoder.encode(sequence, 0, (0.1, 0.2), (0.3, 0.4),
+                                                (5.0, 6.0)))
 
             hot_path = HotPath(node) if loop == "hot_path" else None
             if period is not None:
@@ -251,11 +262,13 @@ def measure(seconds: float, loop: str = "hot_path", warmup: float = 0.5,
     if period is None:  # back to back: the rate is what the transport allows
         figures["round_trips_per_s"] = len(times) / sum(times)
     else:
-        sent_in_window = sum(1 for t in paced_sent.values()
-                             if window["start"] <= t < window["end"])
-        figures.update(period_s=period, pings=sent_in_window,
-                       lost=sent_in_window - len(times),
-                       late=sum(1 for t in times if t > period))
+        in_window = [k for k, t in paced_sent.items() if window["start"] <= t < window["end"]]
+        figures.update(period_s=period, pings=len(in_window),
+                       lost=len(in_window) - len(times),
+                       late=sum(1 for t in times if t > period),
+                       late_by_schedule=sum(
+                           1 for k in in_window if k + 1 in paced_sent
+                           and pong_at.get(k, math.inf) > paced_sent[k + 1]))
     return figures
 
 

@@ -20,9 +20,10 @@ import time
 from pathlib import Path
 
 from exo_bringup.orchestrator import RunRequest, run_graph
-from exo_bringup.recorder import PER_SAMPLE_TOPICS
 from exo_common.realtime import parse_rt_priority
 from exo_sim.scenario import load_scenario
+
+from .suite import sample_accounting
 
 NODES = ("exo_plant", "exo_trajectory", "exo_controller", "exo_metrics")
 ORCHESTRATOR = "orchestrator (this process, with the recorder)"
@@ -91,10 +92,10 @@ def checks(document: dict, expected: int, rss: dict[str, list[tuple[float, int]]
                     f"due time (at most {MAX_FINAL_LAG_S * 1e3:g} ms)"))
     results.append((document["lost_samples"] == 0,
                     f"metrics node lost {document['lost_samples']} samples (none allowed)"))
-    counts = {topic: document["bag_messages"][topic] for topic in PER_SAMPLE_TOPICS}
-    results.append((min(counts.values()) >= expected,
-                    "bag holds " + ", ".join(f"{n} {topic}" for topic, n in counts.items())
-                    + f" of {expected} samples each"))
+    for topic, item in sample_accounting(document, expected).items():
+        results.append((item["not_published"] == 0 and item["not_recorded"] == 0,
+                        f"{topic}: {item['published']} of {expected} samples published, "
+                        f"{item['recorded']} of them in the bag (all of both required)"))
     return results
 
 
@@ -140,7 +141,7 @@ def main() -> int:
           f"{t['late_ticks']} wake-ups over 1.5 ms apart; {t['commands_missed_tick']} commands "
           f"missed their tick; {t['watchdog_ticks']} watchdog ticks")
     print(f"samples: {document['samples']}, metrics lost {document['lost_samples']}; bag "
-          f"{document['bag_messages']['/joint_states']} /joint_states, complete "
+          f"{document['bag_samples']['/joint_states']} /joint_states, complete "
           f"{document['bag_complete']}, {bag_size / 1e6:.1f} MB")
     for node, series in samples.items():
         growth = rss_growth(series, args.warmup)

@@ -179,7 +179,8 @@ def bench_pingpong(plan: Plan, fifo_priority: int, say) -> dict:
                 f"p50 {rtt['p50']:.0f} us")
         else:
             say(f"ping-pong ({key}, one per {period * 1e3:g} ms): rtt p50/p99 "
-                f"{rtt['p50']:.0f}/{rtt['p99']:.0f} us, {figures['late']} late")
+                f"{rtt['p50']:.0f}/{rtt['p99']:.0f} us, {figures['late']} over a period, "
+                f"{figures['late_by_schedule']} back after the next ping")
     return results
 
 
@@ -281,8 +282,10 @@ def _realtime(scenario, plan: Plan, out: Path, priority: int, pingpong: dict, fl
                                     realtime_priority=priority))
     t = document["timing"]
     expected = round(plan.realtime_duration / scenario.plant.dt)
-    bag_samples = {topic: document["bag_messages"][topic] for topic in PER_SAMPLE_TOPICS}
-    bag_lost = max(0, expected - min(bag_samples.values()))
+    accounting = sample_accounting(document, expected)
+    bag_samples = document["bag_samples"]
+    bag_lost = max(item["not_recorded"] for item in accounting.values())
+    unpublished = max(item["not_published"] for item in accounting.values())
     metrics_lost = document["lost_samples"]
     latency = t["latency_ms"]
     floor = {key: value / 1e3 for key, value in pingpong[floor_from]["rtt_us"].items()}
@@ -290,8 +293,8 @@ def _realtime(scenario, plan: Plan, out: Path, priority: int, pingpong: dict, fl
     say(f"realtime ({f'SCHED_FIFO {priority}' if priority else 'normal scheduling'}): "
         f"{t['achieved_rate_hz']:.1f} Hz, tick gap p99 {_ms(t['tick_gap_ms']['p99'])} ms, "
         f"{t['catch_up_ticks']} caught up, latency p99 {_ms(latency['p99'])} ms, "
-        f"{t['stale_command_ticks']} stale-command ticks, lost {metrics_lost} (metrics) / "
-        f"{bag_lost} (bag)")
+        f"{t['stale_command_ticks']} stale-command ticks, not published {unpublished}, "
+        f"published and not recorded {bag_lost}, lost by the metrics node {metrics_lost}")
     return {
         "scenario": SCENARIO, "controller": CONTROLLER, "duration_s": plan.realtime_duration,
         "recording": True, "realtime_priority": priority,
@@ -308,8 +311,15 @@ def _realtime(scenario, plan: Plan, out: Path, priority: int, pingpong: dict, fl
         # ticks that applied an older command because the one for their sample came late:
         # the command missed its tick, the schedule did not
         "stale_command_ticks": t["stale_command_ticks"],
+        "stale_command_share": t["stale_command_ticks"] / expected,
+        # the floor: pongs back after the next ping went out, in the paced ping-pong
+        "stale_floor_share": pingpong[floor_from]["late_by_schedule"]
+        / pingpong[floor_from]["pings"],
         "commands_missed_tick": t["commands_missed_tick"],
         "expected_samples": expected, "metrics_lost_samples": metrics_lost,
+        # per per-sample topic: the run's samples, how many its node did not publish and
+        # how many it published that the bag does not hold
+        "samples": accounting, "not_published_samples": unpublished,
         "bag_samples": bag_samples, "bag_lost_samples": bag_lost,
         "goal_latency_p99_ms": GOALS["realtime_latency_p99_ms"],
         "goal_catch_up_ticks": GOALS["realtime_catch_up_ticks"],
@@ -317,8 +327,21 @@ def _realtime(scenario, plan: Plan, out: Path, priority: int, pingpong: dict, fl
         "meets_goal": (latency["p99"] is not None
                        and latency["p99"] <= GOALS["realtime_latency_p99_ms"]
                        and t["catch_up_ticks"] <= GOALS["realtime_catch_up_ticks"]
-                       and max(metrics_lost, bag_lost) <= GOALS["realtime_lost_samples"]),
+                       and max(metrics_lost, bag_lost, unpublished)
+                       <= GOALS["realtime_lost_samples"]),
     }, t["startup_s"]
+
+
+def sample_accounting(document: dict, expected: int) -> dict[str, dict[str, int]]:
+    """Per per-sample topic of a recorded run's metrics.json: the run's ``expected``
+    samples, those the node did not publish (a controller that skipped a state, say) and
+    those it published that the bag does not hold."""
+    published, recorded = document["published_samples"], document["bag_samples"]
+    return {topic: {"expected": expected, "published": published[topic],
+                    "recorded": recorded[topic],
+                    "not_published": expected - published[topic],
+                    "not_recorded": published[topic] - recorded[topic]}
+            for topic in PER_SAMPLE_TOPICS}
 
 
 def run_bench(quick: bool, try_events_executor: bool = False, say=lambda line: None) -> dict:
@@ -373,7 +396,8 @@ def table(document: dict) -> str:
         if key in pp:
             rows.append((f"ping-pong paced at 1 kHz{label}: rtt p50/p99, ms",
                          _rtt_ms(pp[key]), "", "",
-                         f"{pp[key]['late']} of {pp[key]['pings']} late"))
+                         f"{pp[key]['late']} of {pp[key]['pings']} over 1 ms, "
+                         f"{pp[key]['late_by_schedule']} after the next ping"))
     if "events_executor" in pp:
         events = pp["events_executor"]
         rows.append(("ping-pong round trips/s (EventsExecutor)",
@@ -408,11 +432,15 @@ def table(document: dict) -> str:
              f"p99 <= {run['goal_latency_p99_ms']:g}",
              f"rtt {_ms(floor['p50'])}/{_ms(floor['p99'])}",
              f"p99 {ratio:.1f}x rtt p99" if ratio is not None else ""),
-            (f"{label}: stale-command ticks", f"{run['stale_command_ticks']}", "", "",
-             f"{run['stale_command_ticks'] / run['expected_samples']:.1%} of ticks"),
-            (f"{label}: samples lost, metrics/bag",
-             f"{run['metrics_lost_samples']}/{run['bag_lost_samples']}",
-             f"{run['goal_lost_samples']}/{run['goal_lost_samples']}", "",
+            (f"{label}: stale-command ticks", f"{run['stale_command_ticks']}",
+             "<= 2x floor", f"ping-pong {run['stale_floor_share']:.2%}",
+             f"{run['stale_command_share']:.2%} of ticks, "
+             + (f"{run['stale_command_share'] / run['stale_floor_share']:.1f}x floor"
+                if run["stale_floor_share"] else "floor 0")),
+            (f"{label}: samples not published/not recorded/lost by metrics",
+             f"{run['not_published_samples']}/{run['bag_lost_samples']}/"
+             f"{run['metrics_lost_samples']}",
+             f"0/{run['goal_lost_samples']}/{run['goal_lost_samples']}", "",
              f"bag {min(run['bag_samples'].values())} of {run['expected_samples']}"),
         ]
     widths = [max(len(row[i]) for row in rows) for i in range(len(rows[0]))]

@@ -43,7 +43,7 @@ from exo_trajectory.limits import check_limits
 from .domain import lease_domain
 from .environment import environment, ros_environment
 from .processes import NodeProcess, StopSignals, stop_processes
-from .recorder import OPTIONAL_TOPICS
+from .recorder import OPTIONAL_TOPICS, PER_SAMPLE_TOPICS
 
 PLANT = "exo_plant"
 NODE_MODULES = ((PLANT, "exo_plant.node"), ("exo_trajectory", "exo_trajectory.node"),
@@ -307,7 +307,8 @@ class _GraphRun:
                 rclpy.create_node("exo_recorder", context=self.context), request.bag,
                 {"exo.scenario": scenario.name, "exo.controller": request.controller,
                  "exo.mode": request.mode, "exo.dt": repr(self.dt),
-                 "exo.parameters": json.dumps(run_parameters(request, self.duration))})
+                 "exo.parameters": json.dumps(run_parameters(request, self.duration))},
+                (self.samples - 1) * self.dt_ns)
         self.start_client = node.create_client(Trigger, "/exo_plant/start")
         self.resume_client = node.create_client(Trigger, "/exo_plant/resume")
         self.timing_client = node.create_client(Trigger, "/exo_plant/timing")
@@ -344,6 +345,11 @@ class _GraphRun:
             "safety_fault": status["safety_fault"],
             "refused_messages": {"exo_controller": status["refused_messages"],
                                  "exo_metrics": summary["refused_messages"]},
+            # the run's samples each node published (once each), against which the bag's
+            # and the metrics node's are counted
+            "published_samples": {"/joint_states": timing.pop("published_samples"),
+                                  "/joint_command": status["answered_samples"],
+                                  "/exo/eso": status["observed_samples"]},
             "switches": switches, "lost_samples": summary["lost_samples"],
             "rejected_samples": summary["rejected_samples"],
             "ros_domain_id": self.lease.domain_id,
@@ -353,11 +359,14 @@ class _GraphRun:
 
     def bag_summary(self) -> dict:
         """What the closed bag holds, for metrics.json: messages per topic (the plant's
-        zero-torque sample after the run included), those without a stamp, complete."""
+        zero-torque sample after the run included), the run's samples recorded once each per
+        per-sample topic, the messages without a stamp, complete."""
         recorder = self.closed_recorder
         if recorder is None:
-            return {"bag_messages": None, "bag_unstamped_messages": None, "bag_complete": None}
+            return {"bag_messages": None, "bag_samples": None, "bag_unstamped_messages": None,
+                    "bag_complete": None}
         return {"bag_messages": dict(recorder.counts),
+                "bag_samples": {t: recorder.samples[t] for t in PER_SAMPLE_TOPICS},
                 "bag_unstamped_messages": {t: n for t, n in recorder.unstamped.items() if n},
                 "bag_complete": recorder.complete(self.samples)}
 

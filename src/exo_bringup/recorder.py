@@ -54,14 +54,19 @@ def stamp_ns(data: bytes) -> int | None:
 class _Channel:
     """One recorded topic: its raw subscription, its connection in the bag, its counts."""
 
-    def __init__(self, topic: str, subscription, connection, write):
+    def __init__(self, topic: str, subscription, connection, write, last_sample_ns: int):
         self.topic = topic
         self.subscription = subscription
         self.connection = connection
         self._write = write
+        self._last_sample_ns = last_sample_ns
         self.count = 0
         self.unstamped = 0  # messages without a readable stamp
         self.last_stamp = 0
+        # samples of the run (stamps up to its last sample's) recorded once each: every
+        # message with a stamp beyond the newest so far (a resent sample is not counted again)
+        self.samples = 0
+        self._newest = -1
 
     def write(self, data: bytes) -> None:
         stamp = stamp_ns(data)
@@ -70,15 +75,19 @@ class _Channel:
             # node's): at the topic's last stamp, and counted
             stamp = self.last_stamp
             self.unstamped += 1
+        elif self._newest < stamp <= self._last_sample_ns:
+            self._newest = stamp
+            self.samples += 1
         self.last_stamp = stamp
         self._write(self.connection, stamp, data)
         self.count += 1
 
 
 class BagRecorder:
-    """Raw subscriptions on ``node`` (not spun) written to a bag at ``path``."""
+    """Raw subscriptions on ``node`` (not spun) written to a bag at ``path``; the run's
+    samples are those stamped up to ``last_sample_ns``."""
 
-    def __init__(self, node, path: Path, custom_data: dict[str, str]):
+    def __init__(self, node, path: Path, custom_data: dict[str, str], last_sample_ns: int):
         if path.exists():
             raise FileExistsError(f"--bag {path}: already exists; choose a new directory")
         rclpy_private.implementation()  # drain() takes through rclpy's private API
@@ -96,12 +105,18 @@ class BagRecorder:
             deep = QoSProfile(depth=_DEPTH, reliability=qos.reliability,
                               durability=qos.durability)
             subscription = node.create_subscription(msg_type, topic, _unused, deep, raw=True)
-            self._channels.append(_Channel(topic, subscription, connection, self.writer.write))
+            self._channels.append(_Channel(topic, subscription, connection, self.writer.write,
+                                           last_sample_ns))
 
     @property
     def counts(self) -> dict[str, int]:
         """Messages written per topic."""
         return {channel.topic: channel.count for channel in self._channels}
+
+    @property
+    def samples(self) -> dict[str, int]:
+        """Samples of the run recorded per topic, each once."""
+        return {channel.topic: channel.samples for channel in self._channels}
 
     @property
     def unstamped(self) -> dict[str, int]:
@@ -122,8 +137,8 @@ class BagRecorder:
 
     def complete(self, samples: int) -> bool:
         """Every sample of the run, its command and its observer state recorded."""
-        counts = self.counts
-        return all(counts[topic] >= samples for topic in PER_SAMPLE_TOPICS)
+        recorded = self.samples
+        return all(recorded[topic] >= samples for topic in PER_SAMPLE_TOPICS)
 
     def close(self) -> None:
         self.drain()

@@ -66,6 +66,8 @@ class ControllerNode(Node):
         self._waiting = None  # newest state sample whose reference has not arrived
         self._encoder = JointStateEncoder(JOINTS)
         self._command = b""
+        self.answered = 0  # samples answered on /joint_command (each once; repeats not counted)
+        self.observed = 0  # samples whose observer state went out on /exo/eso
         self.command_pub = ros.hot_publisher(self, JointState, "/joint_command", ros.COMMAND_QOS)
         self.observer_pub = (ros.hot_publisher(self, JointState, "/exo/eso", ros.COMMAND_QOS)
                              if values["publish_observer"] else None)
@@ -125,6 +127,7 @@ class ControllerNode(Node):
         sec, nanosec = divmod(index * self.dt_ns, 1_000_000_000)
         self._command = self._encoder.encode(sec, nanosec, (), (), rules.torque)
         self.command_pub.publish(self._command)
+        self.answered += 1
         if code == answer.FAULTED:  # safe torque off from here on, latched
             self.get_logger().error(f"safety fault at t = {self.safety.fault_time:.3f} s: "
                                     f"{self.safety.fault}; commanding zero torque")
@@ -133,6 +136,7 @@ class ControllerNode(Node):
             hip, knee = self.controller.observers
             self.observer_pub.publish(self._encoder.encode(
                 sec, nanosec, (hip.z1, knee.z1), (hip.z2, knee.z2), (hip.z3, knee.z3)))
+            self.observed += 1
         if code == answer.SWITCHED:
             self._report_switch(index, rules.torque_step)
 
@@ -158,7 +162,8 @@ class ControllerNode(Node):
         with self.lock:
             hip, knee = self.controller.saturated_ticks
             status = {"controller_type": self.controller.controller_type,
-                      "answered_samples": self.rules.last_index + 1,
+                      "answered_samples": self.answered,
+                      "observed_samples": self.observed,
                       "saturated_ticks": {"hip": hip, "knee": knee},
                       "safety_fault": ({"time": self.safety.fault_time,
                                         "reason": self.safety.fault}

@@ -98,8 +98,9 @@ class TimingStats:
 
     def summary(self, mode: str, dt: float) -> dict:
         """The "timing" section of metrics.json; durations in milliseconds."""
+        published = sum(1 for x in self._published if not math.isnan(x))
         if mode != "realtime":
-            return {"mode": mode}
+            return {"mode": mode, "published_samples": published}
         ticks = [t for t in self._ticks if not math.isnan(t)]
         gaps = [(b - a) * 1e3 for a, b in zip(ticks, ticks[1:], strict=False)]
         rate = (len(ticks) - 1) / (ticks[-1] - ticks[0]) if len(ticks) > 1 else None
@@ -129,6 +130,8 @@ class TimingStats:
             # samples integrated more than a period after their due time, in a catch-up
             "catch_up_ticks": sum(1 for x in lateness if x > dt * 1e3),
             "latency_ms": percentiles(latency),
+            # samples of the run published (each once; the resends of lockstep not counted)
+            "published_samples": published,
             "commands": self.commands,
             "commands_missed_tick": self.late_commands,
             "samples_without_command": sum(

@@ -67,6 +67,7 @@ def test_quick_bench_writes_the_documented_json(tmp_path):
         assert ("round_trips_per_s" in figures) is not paced
         if paced:
             assert isinstance(figures["late"], int) and isinstance(figures["lost"], int)
+            assert 0 <= figures["late_by_schedule"] <= figures["pings"]
         else:
             assert _number(figures["round_trips_per_s"])
     lockstep = document["lockstep"]
@@ -97,7 +98,8 @@ def test_quick_bench_writes_the_documented_json(tmp_path):
         assert all(_number(run["latency_ms"][key]) for key in ("p50", "p99", "max"))
         assert _number(run["latency_p99_over_floor_p99"]) and _number(run["tick_gap_ms"]["p99"])
         for key in ("catch_up_ticks", "late_ticks", "stale_command_ticks",
-                    "commands_missed_tick", "metrics_lost_samples", "bag_lost_samples"):
+                    "commands_missed_tick", "metrics_lost_samples", "bag_lost_samples",
+                    "not_published_samples"):
             assert isinstance(run[key], int) and run[key] >= 0, key
         assert set(run["bag_samples"]) == {"/joint_states", "/joint_command", "/exo/eso"}
         assert run["expected_samples"] > 0
@@ -108,12 +110,27 @@ def test_quick_bench_writes_the_documented_json(tmp_path):
     assert "lockstep real-time factor" in result.stdout and "machine:" in result.stdout
 
 
+def test_a_sample_not_published_is_told_from_one_published_and_not_recorded():
+    document = {"published_samples": {"/joint_states": 3000, "/joint_command": 2990,
+                                      "/exo/eso": 2990},
+                "bag_samples": {"/joint_states": 2998, "/joint_command": 2990,
+                                "/exo/eso": 2985}}
+    accounting = bench.sample_accounting(document, 3000)
+    assert accounting["/joint_states"] == {"expected": 3000, "published": 3000,
+                                           "recorded": 2998, "not_published": 0,
+                                           "not_recorded": 2}
+    assert (accounting["/joint_command"]["not_published"],
+            accounting["/joint_command"]["not_recorded"]) == (10, 0)
+    assert (accounting["/exo/eso"]["not_published"],
+            accounting["/exo/eso"]["not_recorded"]) == (10, 5)
+
+
 def test_a_failed_sched_fifo_run_fails_the_bench_instead_of_counting_as_refused(
         tmp_path, monkeypatch):
     figures = {"round_trips_per_s": 4000.0, "connect_s": 0.3,
                "rtt_us": {"p50": 200.0, "p99": 400.0, "max": 900.0}}
     pingpong = dict.fromkeys(("hot_path", "hot_path_sched_fifo", "paced", "paced_sched_fifo"),
-                             figures)
+                             dict(figures, pings=2000, late_by_schedule=4))
 
     def run_graph(request):
         if request.mode == "realtime" and request.realtime_priority:
@@ -125,7 +142,8 @@ def test_a_failed_sched_fifo_run_fails_the_bench_instead_of_counting_as_refused(
                   "late_ticks": 0, "latency_ms": latency, "stale_command_ticks": 0,
                   "commands_missed_tick": 0}
         return {"timing": timing, "lost_samples": 0,
-                "bag_messages": dict.fromkeys(bench.PER_SAMPLE_TOPICS, 3000)}
+                "published_samples": dict.fromkeys(bench.PER_SAMPLE_TOPICS, 3000),
+                "bag_samples": dict.fromkeys(bench.PER_SAMPLE_TOPICS, 3000)}
 
     monkeypatch.setattr(bench, "run_graph", run_graph)
     with pytest.raises(GraphError, match="stalled"):

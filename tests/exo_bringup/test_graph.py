@@ -140,6 +140,9 @@ def test_the_bag_holds_8000_joint_states_1_ms_apart_then_the_safe_torque_off(rec
     assert efforts[-1] == (0.0, 0.0) and efforts[-2] != (0.0, 0.0)
     assert recorded[0]["bag_complete"] and recorded[0]["bag_messages"]["/exo/eso"] == 8000
     assert recorded[0]["bag_messages"]["/joint_states"] == 8001
+    # each of the run's samples published once and recorded once, on every per-sample topic
+    assert recorded[0]["published_samples"] == recorded[0]["bag_samples"] == {
+        "/joint_states": 8000, "/joint_command": 8000, "/exo/eso": 8000}
 
 
 def test_the_bag_is_rosbag2_version_9_in_mcap(recorded):

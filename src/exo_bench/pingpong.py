@@ -13,9 +13,9 @@ lockstep ceiling). How both ends serve their subscription (``loop``):
   and in a subprocess with a hard timeout (``--measure``).
 
 With a ``period`` the pings are not sent back to back but one per period from a
-HotPath timer, as the realtime plant sends its samples: ping k is due at k periods on
-the schedule of the first wake-up, and a wake-up sends every ping that is due (a late
-wake-up catches up, as the plant's does). The round-trip times are then the floor of
+HotPath timer, as the realtime plant sends its samples: ping 0 goes out as the timer is
+made and ping k is due k periods later, on the plant's schedule (TickSchedule.for_timer);
+a wake-up sends every ping that is due (a late wake-up catches up, as the plant's does). The round-trip times are then the floor of
 the realtime state-to-command latency, wake-ups included, and a pong that comes back
 after the next ping went out (``late_by_schedule``) is the floor of the plant's
 stale-command ticks (a command that came after the next sample's tick). ``late`` counts
@@ -192,8 +192,8 @@ def measure(seconds: float, loop: str = "hot_path", warmup: float = 0.5,
                 if now >= window["end"] + 0.1:
                     context.try_shutdown()
                     return
-                if not schedule:
-                    schedule.append(TickSchedule(now, period))
+                if not schedule:  # as the plant's: from the timer's creation (ping 0)
+                    schedule.append(TickSchedule.for_timer(paced_sent[0], now, period))
                 for sequence in range(len(paced_sent), schedule[0].due(now) + 1):
                     paced_sent[sequence] = now
                     ping.publish(encoder.encode(sequence, 0, (0.1, 0.2), (0.3, 0.4),
@@ -222,6 +222,9 @@ def measure(seconds: float, loop: str = "hot_path", warmup: float = 0.5,
             begin = time.perf_counter()
             window["start"], window["end"] = begin + warmup, begin + warmup + seconds
             if period is not None:
+                # ping 0 now, as the plant publishes sample 0 when it creates its timer
+                paced_sent[0] = time.perf_counter()
+                ping.publish(encoder.encode(0, 0, (0.1, 0.2), (0.3, 0.4), (5.0, 6.0)))
                 hot_path.timer(period, on_period)
             else:
                 sent[0] = time.perf_counter()

@@ -15,8 +15,9 @@ lockstep ceiling). How both ends serve their subscription (``loop``):
 With a ``period`` the pings are not sent back to back but one per period from a
 HotPath timer, as the realtime plant sends its samples: ping 0 goes out as the timer is
 made and ping k is due k periods later, on the plant's schedule (TickSchedule.for_timer);
-a wake-up sends every ping that is due (a late wake-up catches up, as the plant's does). The round-trip times are then the floor of
-the realtime state-to-command latency, wake-ups included, and a pong that comes back
+a wake-up sends every ping that is due (a late wake-up catches up, as the plant's does).
+The round-trip times are then the floor of the realtime state-to-command latency,
+wake-ups included, and a pong that comes back
 after the next ping went out (``late_by_schedule``) is the floor of the plant's
 stale-command ticks (a command that came after the next sample's tick). ``late`` counts
 the round trips over a period.

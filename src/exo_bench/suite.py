@@ -231,7 +231,7 @@ def bench_graph(plan: Plan, pingpong: dict, fifo_priority: int, say,
     if fifo_priority:
         variants.append(("sched_fifo", False, fifo_priority, "hot_path_sched_fifo"))
     for key, recording, priority, ceiling_from in variants:
-        rates = []
+        rates, unpublished, unrecorded = [], 0, 0
         for i in range(plan.graph_repeats):
             out = workdir / f"lockstep_{key}_{i}"
             document = run_graph(RunRequest(scenario, CONTROLLER, duration=plan.graph_duration,
@@ -242,6 +242,10 @@ def bench_graph(plan: Plan, pingpong: dict, fifo_priority: int, say,
             if document["lost_samples"]:
                 raise GraphError(f"lockstep run: exo_metrics lost {document['lost_samples']} "
                                  "samples; the figures would not be of a whole run")
+            if recording:
+                accounting = sample_accounting(document, document["samples"])
+                unpublished += max(item["not_published"] for item in accounting.values())
+                unrecorded += max(item["not_recorded"] for item in accounting.values())
         ceiling = lockstep_ceiling(pingpong[ceiling_from]["round_trips_per_s"], samples_per_s)
         spread = _spread(rates)
         lockstep[key] = {"real_time_factor": spread,
@@ -249,8 +253,12 @@ def bench_graph(plan: Plan, pingpong: dict, fifo_priority: int, say,
                          "ceiling_real_time_factor": ceiling,
                          "ceiling_from": f"pingpong.{ceiling_from}",
                          "fraction_of_ceiling": spread["median"] / ceiling}
+        if recording:  # over the repeats: samples not published, published and not recorded
+            lockstep[key].update(not_published_samples=unpublished,
+                                 bag_lost_samples=unrecorded)
         say(f"lockstep, {key.replace('_', ' ')}: {spread['median']:.2f}x real time, "
-            f"ceiling {ceiling:.2f}")
+            f"ceiling {ceiling:.2f}"
+            + (f"; not published {unpublished}, not recorded {unrecorded}" if recording else ""))
     rate = lockstep["no_recording"]["real_time_factor"]["median"]
     lockstep.update(goal_real_time_factor=GOALS["lockstep_real_time_factor"],
                     meets_goal=rate >= GOALS["lockstep_real_time_factor"])
@@ -412,6 +420,10 @@ def table(document: dict) -> str:
                          f">= {ls['goal_real_time_factor']:g}" if key == "no_recording" else "",
                          f"ceiling {run['ceiling_real_time_factor']:.2f}",
                          f"{run['fraction_of_ceiling']:.0%} of ceiling"))
+            if "bag_lost_samples" in run:
+                rows.append((f"lockstep{label}: samples not published/not recorded",
+                             f"{run['not_published_samples']}/{run['bag_lost_samples']}",
+                             "0/0", "", f"over {ls['repeats']} runs"))
     rows.append(("start-up to connected graph, s", f"{st['startup_s']['median']:.2f}",
                  f"<= {st['goal_s']:g}", f"ping-pong connect {st['floor_s']['median']:.2f}",
                  f"{st['over_floor']:.1f}x floor, max {st['startup_s']['max']:.2f}"))

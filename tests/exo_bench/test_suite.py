@@ -77,6 +77,9 @@ def test_quick_bench_writes_the_documented_json(tmp_path):
         run = lockstep[key]
         _spread(run["real_time_factor"])
         assert run["realtime_priority"] == (DEFAULT_RT_PRIORITY if key == "sched_fifo" else 0)
+        # a recorded run counts what was not published and what the bag lacks
+        assert ("bag_lost_samples" in run) is (key == "recording")
+        assert run.get("bag_lost_samples", 0) >= 0 and run.get("not_published_samples", 0) >= 0
         # each ceiling from the free-running ping-pong under the run's own scheduling
         ceiling = pingpong[run["ceiling_from"].removeprefix("pingpong.")]
         assert "round_trips_per_s" in ceiling
@@ -141,7 +144,7 @@ def test_a_failed_sched_fifo_run_fails_the_bench_instead_of_counting_as_refused(
                   "tick_gap_ms": latency, "tick_lateness_ms": latency, "catch_up_ticks": 0,
                   "late_ticks": 0, "latency_ms": latency, "stale_command_ticks": 0,
                   "commands_missed_tick": 0}
-        return {"timing": timing, "lost_samples": 0,
+        return {"timing": timing, "lost_samples": 0, "samples": 3000,
                 "published_samples": dict.fromkeys(bench.PER_SAMPLE_TOPICS, 3000),
                 "bag_samples": dict.fromkeys(bench.PER_SAMPLE_TOPICS, 3000)}
 

@@ -8,7 +8,11 @@ from exo_bringup.processes import StopSignals
 
 @pytest.fixture(autouse=True)
 def _handlers_restored():
+    """Each test starts with Python's handlers as in a terminal (a suite started in the
+    background of a script inherits SIGINT ignored), and leaves them as they were."""
     saved = {signum: signal.getsignal(signum) for signum in StopSignals.SIGNALS}
+    signal.signal(signal.SIGINT, signal.default_int_handler)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
     yield
     for signum, handler in saved.items():
         signal.signal(signum, handler)

@@ -12,8 +12,9 @@
   ping-pong's echo process start to connection;
 * realtime graph, recording: achieved rate, the plant's schedule (tick gaps,
   ticks caught up), state-to-command latency (against the round-trip time of
-  the paced ping-pong, its floor), stale-command ticks, samples lost by the
-  metrics node and the bag.
+  the paced ping-pong, its floor), stale-command ticks (against the ping-pong's pongs
+  back after the next ping), samples not published, published and not recorded, and
+  lost by the metrics node.
 
 Where SCHED_FIFO is permitted, the HotPath ping-pongs (free-running and paced),
 the lockstep and the realtime runs are each measured under normal scheduling and
@@ -56,7 +57,10 @@ GOALS = {"offline_run_s": 0.05, "lockstep_real_time_factor": 5.0,
          "realtime_latency_p99_ms": 0.3,
          # no missed tick of the plant's schedule: no sample integrated over a period late
          "realtime_catch_up_ticks": 0,
-         "realtime_lost_samples": 0, "startup_s": 2.0}
+         "realtime_lost_samples": 0, "startup_s": 2.0,
+         # against the floors measured in the same run (issue 13)
+         "realtime_latency_p99_over_floor": 1.5, "realtime_stale_over_floor": 2.0,
+         "lockstep_fraction_of_ceiling": 0.7, "lockstep_recording_fraction_of_ceiling": 0.6}
 # One lockstep sample is one handshake over these topics: the plant publishes
 # /joint_states, the controller answers on /joint_command. The reference is sent
 # ahead in chunks and waits for no one, so it is not a hop.
@@ -253,6 +257,10 @@ def bench_graph(plan: Plan, pingpong: dict, fifo_priority: int, say,
                          "ceiling_real_time_factor": ceiling,
                          "ceiling_from": f"pingpong.{ceiling_from}",
                          "fraction_of_ceiling": spread["median"] / ceiling}
+        goal = GOALS["lockstep_recording_fraction_of_ceiling" if recording
+                     else "lockstep_fraction_of_ceiling"]
+        lockstep[key].update(goal_fraction_of_ceiling=goal,
+                             meets_fraction_goal=spread["median"] / ceiling >= goal)
         if recording:  # over the repeats: samples not published, published and not recorded
             lockstep[key].update(not_published_samples=unpublished,
                                  bag_lost_samples=unrecorded)
@@ -266,11 +274,13 @@ def bench_graph(plan: Plan, pingpong: dict, fifo_priority: int, say,
     # normal scheduling first (what `exo run` gets where SCHED_FIFO is not permitted)
     realtime, startup_s = _realtime(scenario, plan, workdir / "realtime", 0, pingpong,
                                     "paced", say)
+    realtime["meets_floor_goals"] = meets_floor_goals(realtime)
     startups.append(startup_s)
     if fifo_priority:
         realtime["sched_fifo"], startup_s = _realtime(
             scenario, plan, workdir / "realtime_fifo", fifo_priority, pingpong,
             "paced_sched_fifo", say)
+        realtime["sched_fifo"]["meets_floor_goals"] = meets_floor_goals(realtime["sched_fifo"])
         startups.append(startup_s)
     # the start-up floor: one rclpy process started and one peer discovered (the
     # ping-pong's echo process, from its start until both of its topics are matched)
@@ -329,6 +339,8 @@ def _realtime(scenario, plan: Plan, out: Path, priority: int, pingpong: dict, fl
         # how many it published that the bag does not hold
         "samples": accounting, "not_published_samples": unpublished,
         "bag_samples": bag_samples, "bag_lost_samples": bag_lost,
+        "goal_latency_p99_over_floor": GOALS["realtime_latency_p99_over_floor"],
+        "goal_stale_over_floor": GOALS["realtime_stale_over_floor"],
         "goal_latency_p99_ms": GOALS["realtime_latency_p99_ms"],
         "goal_catch_up_ticks": GOALS["realtime_catch_up_ticks"],
         "goal_lost_samples": GOALS["realtime_lost_samples"],
@@ -338,6 +350,15 @@ def _realtime(scenario, plan: Plan, out: Path, priority: int, pingpong: dict, fl
                        and max(metrics_lost, bag_lost, unpublished)
                        <= GOALS["realtime_lost_samples"]),
     }, t["startup_s"]
+
+
+def meets_floor_goals(run: dict) -> bool:
+    """A realtime run's latency p99 and stale-command share within their goals' multiples
+    of the paced ping-pong's, measured in the same bench."""
+    floor_share = run["stale_floor_share"]
+    return (run["latency_p99_over_floor_p99"] is not None
+            and run["latency_p99_over_floor_p99"] <= run["goal_latency_p99_over_floor"]
+            and run["stale_command_share"] <= run["goal_stale_over_floor"] * floor_share)
 
 
 def sample_accounting(document: dict, expected: int) -> dict[str, dict[str, int]]:
@@ -415,9 +436,11 @@ def table(document: dict) -> str:
                        ("sched_fifo", f", {fifo}")):
         if key in ls:
             run = ls[key]
+            goals = [f">= {ls['goal_real_time_factor']:g}"] if key == "no_recording" else []
+            if "goal_fraction_of_ceiling" in run:
+                goals.append(f"{run['goal_fraction_of_ceiling']:.0%} of ceiling")
             rows.append((f"lockstep real-time factor{label}",
-                         f"{run['real_time_factor']['median']:.2f}",
-                         f">= {ls['goal_real_time_factor']:g}" if key == "no_recording" else "",
+                         f"{run['real_time_factor']['median']:.2f}", "; ".join(goals),
                          f"ceiling {run['ceiling_real_time_factor']:.2f}",
                          f"{run['fraction_of_ceiling']:.0%} of ceiling"))
             if "bag_lost_samples" in run:
@@ -441,11 +464,12 @@ def table(document: dict) -> str:
              f"{run['goal_catch_up_ticks']}", "", ""),
             (f"{label}: latency p50/p99/max, ms",
              f"{_ms(latency['p50'])}/{_ms(latency['p99'])}/{_ms(latency['max'])}",
-             f"p99 <= {run['goal_latency_p99_ms']:g}",
+             f"p99 <= {run['goal_latency_p99_over_floor']:g}x floor",
              f"rtt {_ms(floor['p50'])}/{_ms(floor['p99'])}",
              f"p99 {ratio:.1f}x rtt p99" if ratio is not None else ""),
             (f"{label}: stale-command ticks", f"{run['stale_command_ticks']}",
-             "<= 2x floor", f"ping-pong {run['stale_floor_share']:.2%}",
+             f"<= {run['goal_stale_over_floor']:g}x floor",
+             f"ping-pong {run['stale_floor_share']:.2%}",
              f"{run['stale_command_share']:.2%} of ticks, "
              + (f"{run['stale_command_share'] / run['stale_floor_share']:.1f}x floor"
                 if run["stale_floor_share"] else "floor 0")),

@@ -106,7 +106,7 @@ def test_quick_bench_writes_the_documented_json(tmp_path):
             assert isinstance(run[key], int) and run[key] >= 0, key
         assert set(run["bag_samples"]) == {"/joint_states", "/joint_command", "/exo/eso"}
         assert run["expected_samples"] > 0
-        assert isinstance(run["meets_goal"], bool)
+        assert isinstance(run["meets_goal"], bool) and isinstance(run["meets_floor_goals"], bool)
     for section in ("offline", "lockstep", "startup", "realtime"):
         assert isinstance(document[section]["meets_goal"], bool)
     assert "events_executor" not in pingpong  # only when asked for
@@ -126,6 +126,20 @@ def test_a_sample_not_published_is_told_from_one_published_and_not_recorded():
             accounting["/joint_command"]["not_recorded"]) == (10, 0)
     assert (accounting["/exo/eso"]["not_published"],
             accounting["/exo/eso"]["not_recorded"]) == (10, 5)
+
+
+@pytest.mark.parametrize("p99_ratio, stale_share, meets", [
+    (1.5, 0.02, True),      # both at their limits: 1.5x the p99, 2x the floor's 1 %
+    (1.51, 0.01, False),
+    (1.0, 0.0201, False),
+    (None, 0.0, False),     # no latency measured: not met
+])
+def test_the_floor_goals_are_multiples_of_the_same_runs_ping_pong(p99_ratio, stale_share,
+                                                                  meets):
+    run = {"latency_p99_over_floor_p99": p99_ratio, "goal_latency_p99_over_floor": 1.5,
+           "stale_command_share": stale_share, "stale_floor_share": 0.01,
+           "goal_stale_over_floor": 2.0}
+    assert bench.meets_floor_goals(run) is meets
 
 
 def test_a_failed_sched_fifo_run_fails_the_bench_instead_of_counting_as_refused(

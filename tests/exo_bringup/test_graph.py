@@ -18,6 +18,7 @@ from exo_bringup.orchestrator import DEFAULT_RT_PRIORITY, GraphError, RunRequest
 from exo_common.realtime import fifo_permitted
 from exo_sim.offline import Switch, run_offline
 from exo_sim.scenario import load_scenario
+from tests.exo_bringup.graphutil import children_of, start_exo_run
 
 pytestmark = pytest.mark.ros
 
@@ -106,7 +107,7 @@ def test_a_diverging_graph_run_ends_with_the_plants_reason(tmp_path):
                          out=tmp_path)
     with pytest.raises(GraphError, match="exo_plant exited with status 1: .*non-finite"):
         run_graph(request)
-    assert _children_of(tmp_path) == []
+    assert children_of(tmp_path) == []
 
 
 def test_what_exo_run_sets_for_each_run_is_what_a_scenario_file_may_not_set():
@@ -306,166 +307,6 @@ def test_a_params_file_reaches_the_nodes_and_the_graph_equals_offline_with_it(tm
                                                          rel=1e-3)
 
 
-def _children_of(tmp_path):
-    """Node processes whose command line names this test's output directory."""
-    found = subprocess.run(["pgrep", "-f", str(tmp_path)], capture_output=True, text=True)
-    return [int(pid) for pid in found.stdout.split()]
-
-
-def _sigint_as_in_a_terminal():
-    """A terminal's command has SIGINT at its default; a suite run in the background of a
-    script inherits it ignored, and exo run, rightly, keeps ignoring it."""
-    signal.signal(signal.SIGINT, signal.SIG_DFL)
-
-
-def _start_exo_run(tmp_path, *extra, env=None):
-    process = subprocess.Popen(
-        [sys.executable, "-m", "exo_cli", "run", "--scenario", "paper_nominal",
-         "--duration", "60", "--out", str(tmp_path / "out"), *extra],
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env,
-        preexec_fn=_sigint_as_in_a_terminal)
-    plant_log = tmp_path / "out" / "logs" / "exo_plant.log"
-    deadline = time.monotonic() + 60
-    while time.monotonic() < deadline:  # until the plant has started the run (it logs it)
-        if plant_log.is_file() and "] [exo_plant]: started: " in plant_log.read_text():
-            break
-        assert process.poll() is None, process.communicate()
-        time.sleep(0.1)
-    else:
-        pytest.fail("exo run did not start its run within 60 s")
-    time.sleep(1.0)  # a second of samples
-    return process
-
-
-def _kill_controller(process, tmp_path) -> str:
-    """kill -9 the controller of a running ``exo run``; its stderr once it has ended (exit 1
-    with a one-line reason and no node left behind are checked here)."""
-    controller = subprocess.run(["pgrep", "-f", f"exo_controller.node.*{tmp_path}"],
-                                capture_output=True, text=True).stdout.split()
-    assert controller, "the controller process was not found"
-    os.kill(int(controller[0]), signal.SIGKILL)
-    _, stderr = process.communicate(timeout=60)
-    assert process.returncode == 1
-    assert "exo: error: exo_controller exited with status -9" in stderr.strip().splitlines()[-1]
-    assert "Traceback" not in stderr
-    assert _children_of(tmp_path / "out") == []
-    return stderr
-
-
-def _bag_joint_states(bag, topic="/joint_states"):
-    """(stamp ns, effort) of every JointState on topic in the bag, read with the mcap reader."""
-    (path,) = bag.glob("*.mcap")
-    with open(path, "rb") as stream:
-        reader = make_reader(stream, decoder_factories=[DecoderFactory()])
-        return [(msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec, tuple(msg.effort))
-                for _, _, _, msg in reader.iter_decoded_messages(topics=[topic])]
-
-
-def test_a_graph_that_never_connects_ends_with_the_missing_endpoint_and_no_process_left(
-        tmp_path, monkeypatch):
-    from exo_bringup import orchestrator
-
-    hung = tuple((name, "tests.exo_bringup.idle_node" if name == "exo_metrics" else module)
-                 for name, module in orchestrator.NODE_MODULES)
-    monkeypatch.setattr(orchestrator, "NODE_MODULES", hung)
-    monkeypatch.setattr(orchestrator, "CONNECT_TIMEOUT", 5.0)
-    with pytest.raises(orchestrator.GraphError,
-                       match="graph never connected within 5 s: exo_metrics does not"):
-        run_graph(RunRequest(load_scenario("paper_nominal"), "pd_adrc", out=tmp_path))
-    assert _children_of(tmp_path) == []
-
-
-def test_a_killed_node_ends_the_run_with_a_one_line_reason_and_no_process_left(tmp_path):
-    process = _start_exo_run(tmp_path, "--bag", str(tmp_path / "bag"))
-    _kill_controller(process, tmp_path)
-    stamps = [stamp for stamp, _ in _bag_joint_states(tmp_path / "bag")]  # readable up to the fault
-    assert len(stamps) > 100 and stamps == sorted(stamps)
-
-
-def test_in_realtime_a_killed_controller_gives_zero_torque_before_the_run_stops(tmp_path):
-    process = _start_exo_run(tmp_path, "--mode", "realtime", "--bag", str(tmp_path / "bag"))
-    _kill_controller(process, tmp_path)
-    states = _bag_joint_states(tmp_path / "bag")
-    stamps = [stamp for stamp, _ in states]
-    assert len(stamps) > 100 and stamps == sorted(stamps)
-    assert any(effort != (0.0, 0.0) for _, effort in states), "no torque was ever applied"
-    last_command = _bag_joint_states(tmp_path / "bag", "/joint_command")[-1][0]
-    # zero torque from the tick after command_timeout (20 ms) without a command; a sample
-    # carries the torque applied up to it, and its tick may run up to a period late
-    cut_off = last_command + (20 + 3) * 10**6
-    after = [effort for stamp, effort in states if stamp > cut_off]
-    assert len(after) > 100, "too little recorded after the controller died"  # aftermath
-    assert all(effort == (0.0, 0.0) for effort in after)
-    plant_log = (tmp_path / "out" / "logs" / "exo_plant.log").read_text()
-    assert "safe torque off" in plant_log
-
-
-@pytest.mark.parametrize("recorded", [False, True], ids=["no_bag", "bag"])
-def test_in_realtime_a_killed_controller_gives_a_bystander_zero_torque_within_the_timeout(
-        tmp_path, recorded):
-    """From outside the run: the plant's zero-torque sample reaches another process within
-    command_timeout (20 ms) + 2 ticks of sample time after the last command (the watchdog's
-    cut, or the plant's safe stop, whichever comes first), with its reason."""
-    from exo_bringup.domain import lease_domain
-    from tests.rosutil import Bystander
-
-    lease = lease_domain({})
-    lease.release()  # exo run takes it from the environment and holds it
-    bystander = Bystander(lease.domain_id)
-    try:
-        bag = ("--bag", str(tmp_path / "bag")) if recorded else ()
-        process = _start_exo_run(tmp_path, "--mode", "realtime", *bag,
-                                 env=dict(os.environ, ROS_DOMAIN_ID=str(lease.domain_id)))
-        assert bystander.commands and len(bystander.states) > 100, "the bystander saw no run"
-        _kill_controller(process, tmp_path)
-    finally:
-        bystander.close()
-    last_command = max(stamp for stamp, _ in bystander.commands)
-    states = bystander.states
-    assert any(effort != (0.0, 0.0) for stamp, effort in states if stamp <= last_command)
-    zero = [stamp for stamp, effort in states if stamp > last_command and effort == (0.0, 0.0)]
-    assert zero, "no zero-torque sample reached the bystander"
-    assert zero[0] <= last_command + (20 + 2) * 10**6
-    reasons = [s.message for s in bystander.statuses if s.name == "exo_plant: torque"]
-    assert len(reasons) == 1 and reasons[0].startswith("safe torque off: "), reasons
-
-
-def test_sigterm_stops_the_run_and_every_node(tmp_path):
-    process = _start_exo_run(tmp_path)
-    process.send_signal(signal.SIGTERM)
-    _, stderr = process.communicate(timeout=60)
-    assert process.returncode == 128 + signal.SIGTERM
-    assert "interrupted (SIGTERM)" in stderr and "Traceback" not in stderr
-    assert _children_of(tmp_path / "out") == []
-
-
-def test_ctrl_c_stops_the_run_and_its_bag_stays_readable(tmp_path):
-    process = _start_exo_run(tmp_path, "--bag", str(tmp_path / "bag"))
-    process.send_signal(signal.SIGINT)
-    _, stderr = process.communicate(timeout=60)
-    assert process.returncode == 128 + signal.SIGINT
-    assert "interrupted (SIGINT)" in stderr and "Traceback" not in stderr
-    assert _children_of(tmp_path / "out") == []
-    states = _bag_joint_states(tmp_path / "bag")
-    stamps = sorted({stamp for stamp, _ in states})  # a lockstep plant resends while it waits
-    assert len(stamps) > 100 and stamps == list(range(0, len(stamps) * 10**6, 10**6))
-    assert [stamp for stamp, _ in states] == sorted(stamp for stamp, _ in states)
-    assert states[-1][1] == (0.0, 0.0)  # the plant's safe torque off, stopped last
-
-
-def test_a_killed_exo_run_leaves_no_node_behind(tmp_path):
-    process = _start_exo_run(tmp_path)
-    process.kill()
-    process.communicate(timeout=10)
-    deadline = time.monotonic() + 10  # each node polls its parent every 0.25 s
-    while _children_of(tmp_path / "out") and time.monotonic() < deadline:
-        time.sleep(0.1)
-    left = _children_of(tmp_path / "out")
-    for pid in left:  # not to leave them running if the test fails
-        os.kill(pid, signal.SIGKILL)
-    assert left == []
-
-
 def test_two_runs_at_once_use_separate_domains_and_both_are_right(tmp_path):
     runs = [subprocess.Popen([sys.executable, "-m", "exo_cli", "run", "--scenario",
                               "paper_hip_disturbance", "--controller", law, "--duration", "3",
@@ -604,7 +445,7 @@ def test_bad_messages_published_into_a_running_graph_are_refused_counted_and_nev
 def test_the_plant_and_the_controller_run_under_their_rt_priority(tmp_path, extra,
                                                                   critical_path):
     # a priority left in the user's environment reaches no process: the run sets its own
-    process = _start_exo_run(tmp_path, *extra, env=dict(os.environ, EXO_RT_PRIORITY="30"))
+    process = start_exo_run(tmp_path, *extra, env=dict(os.environ, EXO_RT_PRIORITY="30"))
     try:
         scheduling = {}
         for node in ("exo_plant", "exo_controller", "exo_metrics", "exo_trajectory"):

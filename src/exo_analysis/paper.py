@@ -297,8 +297,8 @@ def run_all(out: Path, duration: float | None, progress=None,
                                         out=out / "runs" / name))
         write_metrics_json(out / "runs" / name, document)
         if not document["bag_complete"]:
-            raise IncompleteBag(f"{name}: the bag is missing messages: "
-                                f"{document['bag_messages']}")
+            raise IncompleteBag(f"{name}: the bag is missing samples of the run's "
+                                f"{document['samples']}: it holds {document['bag_samples']}")
         bags[(scenario, law)] = bag
         if progress is not None:
             progress(number, len(runs), name, document)

@@ -363,8 +363,9 @@ def meets_floor_goals(run: dict) -> bool:
 
 def sample_accounting(document: dict, expected: int) -> dict[str, dict[str, int]]:
     """Per per-sample topic of a recorded run's metrics.json: the run's ``expected``
-    samples, those the node did not publish (a controller that skipped a state, say) and
-    those it published that the bag does not hold."""
+    samples, those the node did not publish (a controller that skipped a state, say; after
+    a safety fault the controller publishes no observer state) and those it published
+    that the bag does not hold."""
     published, recorded = document["published_samples"], document["bag_samples"]
     return {topic: {"expected": expected, "published": published[topic],
                     "recorded": recorded[topic],
@@ -464,7 +465,8 @@ def table(document: dict) -> str:
              f"{run['goal_catch_up_ticks']}", "", ""),
             (f"{label}: latency p50/p99/max, ms",
              f"{_ms(latency['p50'])}/{_ms(latency['p99'])}/{_ms(latency['max'])}",
-             f"p99 <= {run['goal_latency_p99_over_floor']:g}x floor",
+             f"p99 <= {run['goal_latency_p99_ms']:g} ms; "
+             f"<= {run['goal_latency_p99_over_floor']:g}x floor",
              f"rtt {_ms(floor['p50'])}/{_ms(floor['p99'])}",
              f"p99 {ratio:.1f}x rtt p99" if ratio is not None else ""),
             (f"{label}: stale-command ticks", f"{run['stale_command_ticks']}",

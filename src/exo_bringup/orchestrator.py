@@ -43,7 +43,7 @@ from exo_trajectory.limits import check_limits
 from .domain import lease_domain
 from .environment import environment, ros_environment
 from .processes import NodeProcess, StopSignals, stop_processes
-from .recorder import OPTIONAL_TOPICS, PER_SAMPLE_TOPICS
+from .recorder import OPTIONAL_TOPICS
 
 PLANT = "exo_plant"
 NODE_MODULES = ((PLANT, "exo_plant.node"), ("exo_trajectory", "exo_trajectory.node"),
@@ -313,7 +313,7 @@ class _GraphRun:
                 {"exo.scenario": scenario.name, "exo.controller": request.controller,
                  "exo.mode": request.mode, "exo.dt": repr(self.dt),
                  "exo.parameters": json.dumps(run_parameters(request, self.duration))},
-                (self.samples - 1) * self.dt_ns)
+                self.samples, self.dt_ns)
         self.start_client = node.create_client(Trigger, "/exo_plant/start")
         self.resume_client = node.create_client(Trigger, "/exo_plant/resume")
         self.timing_client = node.create_client(Trigger, "/exo_plant/timing")
@@ -371,7 +371,7 @@ class _GraphRun:
             return {"bag_messages": None, "bag_samples": None, "bag_unstamped_messages": None,
                     "bag_complete": None}
         return {"bag_messages": dict(recorder.counts),
-                "bag_samples": {t: recorder.samples[t] for t in PER_SAMPLE_TOPICS},
+                "bag_samples": recorder.samples,
                 "bag_unstamped_messages": {t: n for t, n in recorder.unstamped.items() if n},
                 "bag_complete": recorder.complete(self.samples)}
 
@@ -438,8 +438,13 @@ class _GraphRun:
         a moment later (0.75 s was seen), and the plant would not wait for it."""
         if self.request.mode == "realtime":
             deadline = time.perf_counter() + CONNECT_TIMEOUT
-            while not json.loads(self.trigger(self.status_client).message)[
-                    "reference_samples_held"]:
+            while True:
+                try:  # a reply lost just after discovery is asked for again, as start's
+                    status = json.loads(self.trigger(self.status_client, timeout=1.0).message)
+                except NoAnswer:
+                    status = {"reference_samples_held": 0}
+                if status["reference_samples_held"]:
+                    break
                 if time.perf_counter() > deadline:
                     raise GraphError("exo_controller has no /exo/reference sample "
                                      f"{CONNECT_TIMEOUT:g} s after start-up")

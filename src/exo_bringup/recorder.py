@@ -54,19 +54,20 @@ def stamp_ns(data: bytes) -> int | None:
 class _Channel:
     """One recorded topic: its raw subscription, its connection in the bag, its counts."""
 
-    def __init__(self, topic: str, subscription, connection, write, last_sample_ns: int):
+    def __init__(self, topic: str, subscription, connection, write, samples: int,
+                 dt_ns: int):
         self.topic = topic
         self.subscription = subscription
         self.connection = connection
         self._write = write
-        self._last_sample_ns = last_sample_ns
+        self._dt_ns = dt_ns
         self.count = 0
         self.unstamped = 0  # messages without a readable stamp
         self.last_stamp = 0
-        # samples of the run (stamps up to its last sample's) recorded once each: every
-        # message with a stamp beyond the newest so far (a resent sample is not counted again)
+        # per-sample topics: which of the run's samples 0..samples-1 the bag holds (a resent
+        # sample, one out of order and the plant's sample after the run count once or not)
+        self._seen = bytearray(samples if topic in PER_SAMPLE_TOPICS else 0)
         self.samples = 0
-        self._newest = -1
 
     def write(self, data: bytes) -> None:
         stamp = stamp_ns(data)
@@ -75,19 +76,22 @@ class _Channel:
             # node's): at the topic's last stamp, and counted
             stamp = self.last_stamp
             self.unstamped += 1
-        elif self._newest < stamp <= self._last_sample_ns:
-            self._newest = stamp
-            self.samples += 1
+        else:
+            index, off_grid = divmod(stamp, self._dt_ns)
+            if not off_grid and index < len(self._seen) and not self._seen[index]:
+                self._seen[index] = 1
+                self.samples += 1
         self.last_stamp = stamp
         self._write(self.connection, stamp, data)
         self.count += 1
 
 
 class BagRecorder:
-    """Raw subscriptions on ``node`` (not spun) written to a bag at ``path``; the run's
-    samples are those stamped up to ``last_sample_ns``."""
+    """Raw subscriptions on ``node`` (not spun) written to a bag at ``path``; the run has
+    ``samples`` samples, ``dt_ns`` apart."""
 
-    def __init__(self, node, path: Path, custom_data: dict[str, str], last_sample_ns: int):
+    def __init__(self, node, path: Path, custom_data: dict[str, str], samples: int,
+                 dt_ns: int):
         if path.exists():
             raise FileExistsError(f"--bag {path}: already exists; choose a new directory")
         rclpy_private.implementation()  # drain() takes through rclpy's private API
@@ -106,7 +110,7 @@ class BagRecorder:
                               durability=qos.durability)
             subscription = node.create_subscription(msg_type, topic, _unused, deep, raw=True)
             self._channels.append(_Channel(topic, subscription, connection, self.writer.write,
-                                           last_sample_ns))
+                                           samples, dt_ns))
 
     @property
     def counts(self) -> dict[str, int]:
@@ -115,8 +119,9 @@ class BagRecorder:
 
     @property
     def samples(self) -> dict[str, int]:
-        """Samples of the run recorded per topic, each once."""
-        return {channel.topic: channel.samples for channel in self._channels}
+        """Samples of the run recorded per per-sample topic, each once."""
+        return {channel.topic: channel.samples for channel in self._channels
+                if channel.topic in PER_SAMPLE_TOPICS}
 
     @property
     def unstamped(self) -> dict[str, int]:

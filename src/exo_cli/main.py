@@ -300,7 +300,8 @@ def _run(args) -> int:
     if document["bag"]:
         print(f"bag: {document['bag']}")
         if not document["bag_complete"]:
-            print(f"warning: the bag is missing messages: {document['bag_messages']}")
+            print(f"warning: the bag is missing samples of the run's "
+                  f"{document['samples']}: it holds {document['bag_samples']}")
     print(f"wrote {path}")
     return 0
 

@@ -203,10 +203,11 @@ class HotPath:
         timer.cancel()
         self.timers = [t for t in self.timers if t is not timer]
 
-    def spin(self, stop: threading.Event | None = None, timeout: float = 0.05) -> None:
-        """Serve until the context shuts down or ``stop`` is set (seen within ``timeout``,
-        or the poll period); a handler's exception propagates, unless the context was shut
-        down meanwhile (a publication then fails for that reason alone)."""
+    def spin(self, stop=None, timeout: float = 0.05) -> None:
+        """Serve until the context shuts down or ``stop.is_set()`` (a StopRequest or a
+        threading.Event; seen within ``timeout``, or the poll period); a handler's exception
+        propagates, unless the context was shut down meanwhile (a publication then fails
+        for that reason alone)."""
         context = self.node.context
         timeout_ns = int((self.poll_period or timeout) * 1e9)
         stop = stop or threading.Event()
@@ -254,22 +255,26 @@ FLUSH_TIMEOUT_S = 0.5
 
 class StopRequest:
     """Why a node's process is to end: the first reason given wins. Signal handlers and
-    other threads only ask; the main thread acts (see :func:`run_node`)."""
+    other threads only ask; the main thread acts (see :func:`run_node`), seeing it at its
+    next wake-up. Asking only stores the reason: a signal handler runs between two
+    bytecodes of the main thread, and one that took a lock (threading.Event.set) would
+    deadlock where the main thread already holds it."""
 
     def __init__(self):
-        self.event = threading.Event()
         self.reason: str | None = None
 
     def ask(self, reason: str) -> None:
         if self.reason is None:
             self.reason = reason
-        self.event.set()
+
+    def is_set(self) -> bool:
+        return self.reason is not None
 
 
 def _stop_when_orphaned(parent_pid: int, stop: StopRequest) -> None:
     import rclpy
 
-    while rclpy.ok() and not stop.event.is_set():
+    while rclpy.ok() and not stop.is_set():
         if os.getppid() != parent_pid:
             print(f"error: the parent process {parent_pid} is gone; stopping", file=sys.stderr)
             stop.ask(f"the parent process {parent_pid} is gone")
@@ -302,10 +307,11 @@ def run_node(make_node, args=None) -> int:
     thread; the main thread serves the node's ``hot_path`` if it has one.
 
     Whatever ends it (SIGINT, SIGTERM, the parent gone, StopNode, a failed callback), the
-    main thread then calls the node's ``safe_stop(reason)`` if it has one, while the
-    executor still runs, and waits for the reliable readers to acknowledge what the node
-    published (:func:`flush_publishers`), so that its last messages, and a recorder's
-    copy of them, are not lost with the process. Only then is the context shut down and
+    main thread then calls the node's ``safe_stop(reason)`` if it has one (while the
+    executor thread still serves services, unless it is what failed) and waits for the
+    reliable readers to acknowledge what the node published (:func:`flush_publishers`),
+    so that its last messages, and a recorder's copy of them, are not lost with the
+    process. Only then is the context shut down and
     the node destroyed, after the executor thread has left.
     """
     import signal
@@ -358,17 +364,19 @@ def run_node(make_node, args=None) -> int:
         hot_path = getattr(node, "hot_path", None)
         try:
             if hot_path is not None:
-                hot_path.spin(stop.event)
+                hot_path.spin(stop)
             else:
-                while rclpy.ok() and not stop.event.wait(0.05):
-                    pass
+                while rclpy.ok() and not stop.is_set():
+                    time.sleep(0.05)
         except Exception as err:
             failed(err)
         if rclpy.ok():
             safe_stop = getattr(node, "safe_stop", None)
-            if safe_stop is not None:
-                safe_stop(stop.reason or "the context was shut down")
-            flush_publishers(node)
+            try:
+                if safe_stop is not None:
+                    safe_stop(stop.reason or "the context was shut down")
+            finally:
+                flush_publishers(node)
     finally:
         rclpy.try_shutdown()
         if thread is not None:

@@ -217,10 +217,10 @@ class RealtimeRules:
         answered = sim.k  # the command that answers the sample published last
         index = self.latest_index
         deadline = self.schedule.deadline(answered + 1)
-        self.timing.tick(now, deadline, fresh=index == answered)
-        if answered + 1 >= self.samples:  # the run's last sample is out
+        if answered + 1 >= self.samples:  # the run's last sample is out: no tick
             self.stop()
             return KEPT
+        self.timing.tick(now, deadline, fresh=index == answered)
         why = self.watchdog.verdict(deadline, self.latest_time, answered, index)
         if why is None:
             torque = self.latest_torque

@@ -51,7 +51,8 @@ SET_BY_EXO_RUN = {
     ("exo_plant", "duration"): "exo_trajectory.duration or --duration",
     ("exo_plant", "lockstep.hold_at"): "--switch",
     ("exo_controller", "publish_observer"): "--bag",
-    **{(node, "use_sim_time"): "--mode" for node in NODE_SPECS},
+    # false for every node (exo_bringup.orchestrator: no node reads its clock)
+    **{(node, "use_sim_time"): "exo run (always false)" for node in NODE_SPECS},
 }
 DEFAULTS_FILE = "exo_defaults.yaml"
 

@@ -68,7 +68,7 @@ def reference_samples(msg, dt_ns: int) -> tuple[int, list[tuple]]:
             raise MalformedReference(f"point {i} does not have 2 positions, velocities and "
                                      "accelerations")
         sample = (p[0], v[0], a[0], p[1], v[1], a[1])
-        if not math.isfinite(sum(sample)):
+        if not all(map(math.isfinite, sample)):  # each value (a sum can overflow)
             raise MalformedReference(f"point {i} has a value that is not finite")
         samples.append(sample)
     return start, samples

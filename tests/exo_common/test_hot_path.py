@@ -1,4 +1,5 @@
 """HotPath in-process: a handler's exception ends spin; a stop request ends it too."""
+import contextlib
 import threading
 import time
 
@@ -10,6 +11,18 @@ from exo_common.ros import STATE_QOS, HotPath
 from tests.rosutil import state_message
 
 pytestmark = pytest.mark.ros
+
+
+@contextlib.contextmanager
+def _deadline(stop, seconds=10.0):
+    """``stop`` set after ``seconds`` if nothing else has set it: a test cannot hang."""
+    timer = threading.Timer(seconds, stop.set)
+    timer.daemon = True
+    timer.start()
+    try:
+        yield
+    finally:
+        timer.cancel()
 
 
 def _hot_path_with_a_publisher(graph, handler):
@@ -32,19 +45,20 @@ def test_a_failing_handler_ends_spin_with_its_exception(graph):
     states.publish(state_message(0, (0.0, 0.0)))
     states.publish(state_message(1, (0.0, 0.0)))
     stop = threading.Event()
-    threading.Timer(10.0, stop.set).start()  # the test cannot hang
-    with pytest.raises(RuntimeError, match="bad message"):
+    with _deadline(stop), pytest.raises(RuntimeError, match="bad message"):
         hot_path.spin(stop)
-    stop.set()
     assert len(seen) == 1  # the second message is not served after the failure
 
 
 def test_spin_returns_once_stop_is_set(graph):
     hot_path, _ = _hot_path_with_a_publisher(graph, lambda data: None)
     stop = threading.Event()
-    threading.Timer(0.2, stop.set).start()
+    asked = threading.Timer(0.2, stop.set)
+    asked.start()
+    started = time.monotonic()
     hot_path.spin(stop)
-    assert stop.is_set()
+    assert time.monotonic() - started < 10.0  # it returned on the request, within its wake-up
+    asked.cancel()
 
 
 def test_a_message_ready_with_a_timer_is_served_before_the_timer(graph):
@@ -60,6 +74,6 @@ def test_a_message_ready_with_a_timer_is_served_before_the_timer(graph):
     hot_path.timer(0.2, tick)
     states.publish(state_message(0, (0.0, 0.0)))
     time.sleep(0.5)  # the message is queued and the timer is due: one wake-up has both
-    threading.Timer(10.0, stop.set).start()
-    hot_path.spin(stop)
+    with _deadline(stop):
+        hot_path.spin(stop)
     assert served == ["message", "timer"]

@@ -33,7 +33,9 @@ def _start(mode, env, serving=False):
 
 def test_a_failing_hot_path_callback_ends_the_node_with_its_error_after_the_safe_stop(
         node_env):
-    stdout, stderr = _start("raise", node_env).communicate(timeout=60)
+    process = _start("raise", node_env)
+    stdout, stderr = process.communicate(timeout=60)
+    assert process.returncode == 1
     assert stdout.splitlines()[-1] == "safe_stop: RuntimeError: tick 3 failed"
     assert "Traceback" in stderr  # a bug: its traceback, then the one-line reason
     assert stderr.strip().splitlines()[-1] == \

@@ -7,6 +7,7 @@ from builtin_interfaces.msg import Duration
 from rclpy.serialization import serialize_message
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
+from exo_common.cdr import decode_joint_trajectory
 from exo_trajectory import buffer
 from exo_trajectory.buffer import MalformedReference, reference_samples, reference_samples_from_cdr
 from exo_trajectory.messages import reference_message
@@ -38,14 +39,35 @@ def test_the_trajectory_nodes_chunk_reads_as_rclpys_message_does(monkeypatch):
     assert expected[0] == 1500 and len(expected[1]) == 500
 
 
-@pytest.mark.parametrize("msg", [_chunk(frame_id="map"), _chunk(effort=(1.0, 2.0)),
-                                 _chunk(count=0)], ids=["frame_id", "effort", "empty"])
-def test_other_layouts_read_point_by_point_as_rclpys_message_does(msg):
+def _counting_slow_path(monkeypatch) -> list:
+    """The calls of the point-by-point reader, counted."""
+    calls = []
+
+    def counted(data):
+        calls.append(len(data))
+        return decode_joint_trajectory(data)
+
+    monkeypatch.setattr(buffer, "decode_joint_trajectory", counted)
+    return calls
+
+
+# "frame" moves the points to a payload offset of 0 mod 8, off the fast path's layout
+@pytest.mark.parametrize("msg", [_chunk(frame_id="frame"), _chunk(effort=(1.0, 2.0))],
+                         ids=["frame_id", "effort"])
+def test_other_layouts_read_point_by_point_as_rclpys_message_does(msg, monkeypatch):
+    slow = _counting_slow_path(monkeypatch)
     assert reference_samples_from_cdr(serialize_message(msg), DT_NS) == \
         reference_samples(msg, DT_NS)
+    assert len(slow) == 1
 
 
-@pytest.mark.parametrize("frame_id", ["", "map"], ids=["fast", "point_by_point"])
+def test_an_empty_chunk_reads_as_rclpys_message_does():
+    msg = _chunk(count=0)
+    assert reference_samples_from_cdr(serialize_message(msg), DT_NS) == \
+        reference_samples(msg, DT_NS) == (1007, [])  # stamped 1.007 s
+
+
+@pytest.mark.parametrize("frame_id", ["", "frame"], ids=["fast", "point_by_point"])
 @pytest.mark.parametrize("msg, reason", [
     (dict(value=math.nan), "not finite"),
     (dict(value=math.inf), "not finite"),
@@ -72,3 +94,11 @@ def test_truncated_bytes_are_refused_as_no_joint_trajectory(cut):
     data = serialize_message(_chunk())
     with pytest.raises(MalformedReference, match="not a JointTrajectory"):
         reference_samples_from_cdr(data[:cut], DT_NS)
+
+
+def test_huge_finite_values_are_read_alike_on_both_paths():
+    """Each value is checked, not their sum (which overflows)."""
+    for frame_id in ("", "frame"):
+        msg = _chunk(frame_id=frame_id, value=1e308)
+        assert reference_samples_from_cdr(serialize_message(msg), DT_NS) == \
+            reference_samples(msg, DT_NS)

@@ -424,6 +424,7 @@ def test_bad_messages_published_into_a_running_graph_are_refused_counted_and_nev
     _close(document["joints"], offline.joints)
     # the bag recorded them too; exo bag-metrics refuses them as the metrics node did
     assert document["bag_unstamped_messages"] == {"/joint_states": 1, "/joint_command": 1}
+    assert document["bag_complete"]  # the injected messages take no sample's place
     assert len(read_series(tmp_path / "bag").t) == 20000  # exo plot reads past them too
     recorded = bag_metrics(tmp_path / "bag")
     assert recorded["joints"] == document["joints"]

@@ -255,7 +255,9 @@ def test_realtime_run_reports_its_timing(tmp_path):
     for key in ("achieved_rate_hz", "tick_gap_ms", "latency_ms", "commands_missed_tick",
                 "stale_command_ticks"):
         assert key in timing
-    assert timing["ticks"] == 2000  # one per sample: a tick applies that sample's command
+    # one per sample after the first: the tick integrating sample k applies the command for
+    # k - 1, and the last sample's command integrates nothing (the run is over)
+    assert timing["ticks"] == 1999
     assert timing["latency_ms"]["p50"] <= timing["latency_ms"]["p99"] <= \
         timing["latency_ms"]["max"]
     # the schedule, not speed: late wake-ups catch up, so sample time keeps to wall time

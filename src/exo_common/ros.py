@@ -282,18 +282,15 @@ def _stop_when_orphaned(parent_pid: int, stop: StopRequest) -> None:
         time.sleep(ORPHAN_POLL_S)
 
 
-def flush_publishers(node, timeout: float = FLUSH_TIMEOUT_S) -> list[str]:
+def flush_publishers(node, timeout: float = FLUSH_TIMEOUT_S) -> None:
     """Wait, at most ``timeout`` in all, until every reliable reader has acknowledged
-    everything ``node`` published; the topics still unacknowledged then."""
+    everything ``node`` published."""
     from rclpy.duration import Duration
 
     deadline = time.monotonic() + timeout
-    unacknowledged = []
     for publisher in node.publishers:
         left = max(0.0, deadline - time.monotonic())
-        if not publisher.wait_for_all_acked(Duration(nanoseconds=int(left * 1e9))):
-            unacknowledged.append(publisher.topic_name)
-    return unacknowledged
+        publisher.wait_for_all_acked(Duration(nanoseconds=int(left * 1e9)))
 
 
 def run_node(make_node, args=None) -> int:

@@ -55,10 +55,13 @@ def test_spin_returns_once_stop_is_set(graph):
     stop = threading.Event()
     asked = threading.Timer(0.2, stop.set)
     asked.start()
-    started = time.monotonic()
+    # if the request were ignored, shutting the context down would end the loop instead
+    guard = threading.Timer(10.0, graph.context.try_shutdown)
+    guard.daemon = True
+    guard.start()
     hot_path.spin(stop)
-    assert time.monotonic() - started < 10.0  # it returned on the request, within its wake-up
-    asked.cancel()
+    guard.cancel()
+    assert graph.context.ok()  # it returned on the request, not on the guard's shutdown
 
 
 def test_a_message_ready_with_a_timer_is_served_before_the_timer(graph):

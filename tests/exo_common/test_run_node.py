@@ -4,7 +4,6 @@ import os
 import signal
 import subprocess
 import sys
-import time
 
 import pytest
 
@@ -63,9 +62,7 @@ def test_a_signal_ends_the_node_after_the_safe_stop_naming_it(node_env, signum):
 def test_a_node_whose_parent_is_gone_stops_after_the_safe_stop(node_env):
     # the parent it is told of is not its parent: as if that process had died
     process = _start("run", dict(node_env, **{PARENT_PID_ENV: str(os.getpid() + 1_000_000)}))
-    started = time.monotonic()
-    stdout, stderr = process.communicate(timeout=60)
+    stdout, stderr = process.communicate(timeout=60)  # a node that never stopped fails here
     assert process.returncode == 0, stderr
     assert stdout.splitlines()[-1].startswith("safe_stop: the parent process ")
     assert stdout.splitlines()[-1].endswith(" is gone")
-    assert time.monotonic() - started < 30

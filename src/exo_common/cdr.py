@@ -240,3 +240,23 @@ def decode_joint_trajectory(data: bytes) -> JointTrajectory:
     except struct.error as err:
         raise CdrError(f"truncated: {err}") from None
     return JointTrajectory(header, names, points)
+
+
+_TRANSFORM = struct.Struct("<7d")  # translation x, y, z; rotation x, y, z, w
+
+
+def encode_tf_message(sec: int, nanosec: int, transforms) -> bytes:
+    """tf2_msgs/msg/TFMessage CDR bytes: each transform (``parent``, ``child``,
+    ``translation``, ``rotation``, as exo_plant.kinematics.Transform) stamped (sec,
+    nanosec). The wheels have no tf2_msgs Python package, and a bag or a viewer takes the
+    bytes as they are."""
+    buf = bytearray(_ENCAPSULATION)
+    buf += _U32.pack(len(transforms))
+    for parent, child, translation, rotation in transforms:
+        buf += b"\x00" * _pad(len(buf) - 4, 4)
+        buf += _STAMP.pack(sec, nanosec)
+        _string(buf, parent.encode())
+        _string(buf, child.encode())
+        buf += b"\x00" * _pad(len(buf) - 4, 8)
+        buf += _TRANSFORM.pack(*translation, *rotation)
+    return bytes(buf)

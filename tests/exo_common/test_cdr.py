@@ -84,3 +84,37 @@ def test_a_joint_trajectory_decodes_as_rclpy_serialized_it():
     assert decoded.joint_names == ["hip", "knee", "ankle"]
     (point,) = decoded.points
     assert point == ((1.5, -2.0, 0.125), (), (4.0,), (0.5, 0.25), (1, 9))
+
+
+def _tf_message(typestore, sec, nanosec, transforms):
+    types = typestore.types
+
+    def stamped(transform):
+        (tx, ty, tz), (qx, qy, qz, qw) = transform.translation, transform.rotation
+        return types["geometry_msgs/msg/TransformStamped"](
+            header=types["std_msgs/msg/Header"](
+                stamp=types["builtin_interfaces/msg/Time"](sec=sec, nanosec=nanosec),
+                frame_id=transform.parent),
+            child_frame_id=transform.child,
+            transform=types["geometry_msgs/msg/Transform"](
+                translation=types["geometry_msgs/msg/Vector3"](x=tx, y=ty, z=tz),
+                rotation=types["geometry_msgs/msg/Quaternion"](x=qx, y=qy, z=qz, w=qw)))
+
+    return types["tf2_msgs/msg/TFMessage"](transforms=[stamped(t) for t in transforms])
+
+
+@pytest.mark.parametrize("parent, child", [("pelvis", "thigh"), ("a", "long_frame_name_x")])
+def test_tf_message_is_byte_for_byte_rosbags_serialization(parent, child):
+    """The wheels have no tf2_msgs for rclpy; rosbags' own CDR serialiser is the
+    independent reference, byte for byte (it zeroes its padding)."""
+    from rosbags.typesys import Stores, get_typestore
+
+    from exo_common.cdr import encode_tf_message
+    from exo_plant.kinematics import Transform, frame_transforms
+
+    typestore = get_typestore(Stores.ROS2_JAZZY)
+    transforms = (*frame_transforms(0.54, 0.48, 0.3, -0.7),
+                  Transform(parent, child, (1.0, -2.0, 3.0), (0.5, 0.5, -0.5, 0.5)))
+    theirs = typestore.serialize_cdr(_tf_message(typestore, 7, 250_000_000, transforms),
+                                     "tf2_msgs/msg/TFMessage")
+    assert encode_tf_message(7, 250_000_000, transforms) == bytes(theirs)

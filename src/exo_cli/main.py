@@ -179,6 +179,17 @@ def _parser() -> argparse.ArgumentParser:
 
     commands.add_parser("scenarios", help="list the scenarios, one line each")
 
+    urdf = commands.add_parser(
+        "urdf", help="print the URDF of a scenario's leg",
+        description="Print the URDF of the leg the scenario simulates (links, joints, "
+                    "inertias from the plant parameters; joint limits from the "
+                    "range-of-motion table and the torque limit): a --params-file with a "
+                    "patient's model gives that patient's leg. /robot_description carries "
+                    "the same text during a run.")
+    urdf.add_argument("--scenario", default="paper_nominal",
+                      help="scenario name (exo scenarios; default: paper_nominal)")
+    _add_params_file(urdf)
+
     bench = commands.add_parser(
         "bench", help="measure speed: offline, lockstep and realtime graph, start-up",
         description="Measure the offline engine, the lockstep and realtime graph and the "
@@ -471,6 +482,15 @@ def _scenarios(_args) -> int:
     return 0
 
 
+def _urdf(args) -> int:
+    from exo_sim.robot import scenario_robot_description
+
+    print(scenario_robot_description(load_scenario(args.scenario,
+                                                   params_files=tuple(args.params_file))),
+          end="")
+    return 0
+
+
 def _bench(args) -> int:
     from exo_bench import suite as bench
 
@@ -485,7 +505,7 @@ def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     handlers = {"offline": _offline, "run": _run, "bag-metrics": _bag_metrics,
                 "paper": _paper, "stability": _stability, "compare": _compare, "plot": _plot,
-                "scenarios": _scenarios, "bench": _bench, "sweep": sweep_command.run,
+                "scenarios": _scenarios, "urdf": _urdf, "bench": _bench, "sweep": sweep_command.run,
                 "tune": tune_command.run}
     # SIGTERM stops a run as Ctrl-C does: every child is stopped on the way out
     signal.signal(signal.SIGTERM, _interrupt)

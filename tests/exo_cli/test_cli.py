@@ -102,6 +102,21 @@ def test_scenarios_lists_each_with_its_description():
     assert all(len(line.split(None, 1)) == 2 for line in lines)
 
 
+def test_urdf_prints_the_scenarios_leg_with_the_patients_model(tmp_path):
+    import xml.etree.ElementTree as ET
+
+    patient = tmp_path / "patient.yaml"
+    patient.write_text("exo_plant:\n  ros__parameters:\n    model.L2: 0.41\n")
+    result = exo("urdf", "--scenario", "clinical_uncertain", "--params-file", str(patient))
+    assert result.returncode == 0, result.stderr
+    robot = ET.fromstring(result.stdout)
+    assert robot.find("joint[@name='ankle']/origin").get("xyz") == "0.0 0.0 -0.41"
+
+
+def test_urdf_of_an_unknown_scenario_is_one_line_exit_2():
+    _assert_one_line_error(exo("urdf", "--scenario", "nope"), "unknown scenario 'nope'")
+
+
 def test_offline_writes_metrics_json_with_the_spec_schema(tmp_path):
     result = exo("offline", "--scenario", "paper_knee_disturbance", "--controller", "sm_adrc",
                   "--duration", "1.0", "--switch", "0.5=pd_adrc", "--out", str(tmp_path))

@@ -1,7 +1,8 @@
-"""sensor_msgs/JointState as CDR bytes, and trajectory_msgs/JointTrajectory read from
-them, without building rclpy message objects.
+"""sensor_msgs/JointState and std_msgs/Float64MultiArray as CDR bytes, and
+trajectory_msgs/JointTrajectory read from them, without building rclpy message objects.
 
-The 1 kHz path publishes and takes /joint_states and /joint_command serialized
+The 1 kHz path publishes and takes /joint_states and /joint_command (or, with
+``command_interface: forward_effort``, /effort_controller/commands) serialized
 (rclpy ``publish(bytes)`` and ``raw=True`` subscriptions): converting a
 JointState between Python and C costs more than the control law itself.
 This codec writes and reads the standard XCDR1 little-endian encoding that
@@ -14,7 +15,9 @@ float64[] position, velocity, effort. A string is uint32 length (with the
 terminating NUL) + bytes + NUL; a sequence is uint32 count + elements, doubles
 8-byte aligned. A JointTrajectory is Header, string[] joint_names, then a sequence of
 points, each float64[] positions, velocities, accelerations, effort and a
-builtin_interfaces/Duration (int32 sec, uint32 nanosec) time_from_start.
+builtin_interfaces/Duration (int32 sec, uint32 nanosec) time_from_start. A
+Float64MultiArray is MultiArrayLayout (a sequence of dimensions, each string label,
+uint32 size, uint32 stride; uint32 data_offset), then float64[] data.
 
 /exo/reference comes in chunks of hundreds of points: rclpy's deserialisation of one
 took 5 ms, in the thread that answers the 1 kHz states, where this reader takes a tenth
@@ -60,6 +63,12 @@ def _doubles(buf: bytearray, values) -> None:
     if values:
         buf += b"\x00" * _pad(len(buf) - 4, 8)
         buf += _doubles_struct(len(values)).pack(*values)
+
+
+def _u32s(buf: bytearray, *values: int) -> None:
+    buf += b"\x00" * _pad(len(buf) - 4, 4)
+    for value in values:
+        buf += _U32.pack(value)
 
 
 class JointStateEncoder:
@@ -129,6 +138,61 @@ def decode_joint_state(data: bytes):
     except UnicodeDecodeError:
         raise CdrError("joint name is not UTF-8") from None
     return sec, nanosec, names, arrays[0], arrays[1], arrays[2]
+
+
+# std_msgs/Float64MultiArray as the forward_effort command (docs/ros2_control.md): data in
+# joint order, as ros2_controllers' JointGroupEffortController takes it (it reads data alone).
+# The layout says what the data is: dimension 0 labelled with the joint names (size and
+# stride = the joints), and a trailing dimension of size 1 labelled "stamp_ns=N", the sample
+# time (ns) the command answers, which the lockstep handshake needs; data_offset stays 0.
+# A (joints x 1) array is the same data as a vector, so the layout stays true.
+STAMP_LABEL = "stamp_ns="
+
+
+class EffortCommandEncoder:
+    """Encodes Float64MultiArray effort commands for fixed joints, stamped in the layout."""
+
+    def __init__(self, names=("hip", "knee")):
+        prefix = bytearray(_ENCAPSULATION)
+        prefix += _U32.pack(2)  # two dimensions
+        _string(prefix, ",".join(names).encode())
+        _u32s(prefix, len(names), len(names))  # size, stride
+        self._prefix = bytes(prefix)
+        self._size = len(names)
+
+    def encode(self, sec: int, nanosec: int, effort) -> bytes:
+        """The command for the sample at sec + nanosec; ``effort`` in joint order."""
+        buf = bytearray(self._prefix)
+        _string(buf, f"{STAMP_LABEL}{sec * 1_000_000_000 + nanosec}".encode())
+        _u32s(buf, 1, 1, 0)  # size, stride; data_offset
+        _doubles(buf, effort)
+        return bytes(buf)
+
+
+def decode_float64_multi_array(data: bytes) -> tuple[list, int, tuple]:
+    """([(label, size, stride), ...], data_offset, data) of CDR Float64MultiArray bytes;
+    CdrError for anything else (wrong encapsulation, truncated, lengths past the end)."""
+    try:
+        reader = _Reader(data)
+        dims = [(reader.string(), reader.u32(), reader.u32()) for _ in range(reader.count(12))]
+        return dims, reader.u32(), reader.doubles()
+    except struct.error as err:
+        raise CdrError(f"truncated: {err}") from None
+    except UnicodeDecodeError:
+        raise CdrError("dimension label is not UTF-8") from None
+
+
+def decode_effort_command(data: bytes) -> tuple[int | None, tuple]:
+    """(stamp in ns or None, data) of a Float64MultiArray effort command: the stamp of the
+    layout's last dimension when it is labelled "stamp_ns=N" (N decimal digits), else None
+    (a command from a publisher that does not stamp: ``ros2 topic pub``, a teleop)."""
+    dims, _offset, values = decode_float64_multi_array(data)
+    if dims:
+        label = dims[-1][0]
+        digits = label[len(STAMP_LABEL):]
+        if label.startswith(STAMP_LABEL) and digits.isascii() and digits.isdigit():
+            return int(digits), values
+    return None, values
 
 
 class Time(NamedTuple):

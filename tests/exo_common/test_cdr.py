@@ -118,3 +118,63 @@ def test_tf_message_is_byte_for_byte_rosbags_serialization(parent, child):
     theirs = typestore.serialize_cdr(_tf_message(typestore, 7, 250_000_000, transforms),
                                      "tf2_msgs/msg/TFMessage")
     assert encode_tf_message(7, 250_000_000, transforms) == bytes(theirs)
+
+
+def _multi_array(data, dims=(), offset=0):
+    from std_msgs.msg import Float64MultiArray, MultiArrayDimension
+
+    msg = Float64MultiArray(data=list(data))
+    msg.layout.dim = [MultiArrayDimension(label=label, size=size, stride=stride)
+                      for label, size, stride in dims]
+    msg.layout.data_offset = offset
+    return msg
+
+
+def test_an_effort_command_is_what_rclpy_reads_as_float64_multi_array():
+    from std_msgs.msg import Float64MultiArray
+
+    from exo_common.cdr import EffortCommandEncoder, decode_float64_multi_array
+
+    ours = EffortCommandEncoder().encode(12, 345_000_000, (30.5, -4.25))
+    msg = deserialize_message(ours, Float64MultiArray)
+    assert list(msg.data) == [30.5, -4.25] and msg.layout.data_offset == 0
+    assert [(d.label, d.size, d.stride) for d in msg.layout.dim] == [
+        ("hip,knee", 2, 2), ("stamp_ns=12345000000", 1, 1)]
+    assert decode_float64_multi_array(ours) == decode_float64_multi_array(
+        serialize_message(msg))
+
+
+@pytest.mark.parametrize("dims, offset, data", [
+    ((("hip,knee", 2, 2), ("stamp_ns=7000001", 1, 1)), 0, (1.5, -2.0)),
+    ((), 0, (1.0, 2.0)),                         # ros2 topic pub's: no layout
+    ((("x", 3, 3),), 5, (1.0, 2.0, 3.0)),
+    ((("rows", 0, 0),), 0, ()),
+])
+def test_a_float64_multi_array_decodes_as_rclpy_serialized_it(dims, offset, data):
+    from exo_common.cdr import decode_float64_multi_array
+
+    assert decode_float64_multi_array(serialize_message(_multi_array(data, dims, offset))) == (
+        [tuple(d) for d in dims], offset, data)
+
+
+@pytest.mark.parametrize("dims, stamp", [
+    ((("hip,knee", 2, 2), ("stamp_ns=7000001", 1, 1)), 7_000_001),
+    ((), None), ((("hip,knee", 2, 2),), None), ((("stamp_ns=-5", 1, 1),), None),
+    ((("stamp_ns=", 1, 1),), None), ((("stamp_ns=12a", 1, 1),), None),
+])
+def test_an_effort_commands_stamp_is_read_from_the_layout_only_when_written_so(dims, stamp):
+    from exo_common.cdr import decode_effort_command
+
+    assert decode_effort_command(serialize_message(_multi_array((1.0, 2.0), dims))) == (
+        stamp, (1.0, 2.0))
+
+
+@pytest.mark.parametrize("data", [b"", b"\x01\x00\x00\x00" + b"\x00" * 16,
+                                  b"\x00\x01\x00\x00\xff\xff\xff\x00" + b"\x00" * 8])
+def test_malformed_float64_multi_array_bytes_raise_cdr_error(data):
+    from exo_common.cdr import EffortCommandEncoder, decode_float64_multi_array
+
+    with pytest.raises(CdrError):
+        decode_float64_multi_array(data)
+    with pytest.raises(CdrError):
+        decode_float64_multi_array(EffortCommandEncoder().encode(1, 2, (1.0, 2.0))[:-3])

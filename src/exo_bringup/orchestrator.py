@@ -6,8 +6,8 @@
    ``--ros-args --params-file`` for the scenario's files (the defaults, the
    scenario's, then the user's ``--params-file`` ones) and one generated file
    of this run's settings (mode, duration, controller, use_sim_time).
-3. Wait until every publisher/subscriber pair of the graph is there, then call
-   ``/exo_plant/start``.
+3. Publish the scenario's leg on /robot_description (latched; exo_sim.robot). Wait until
+   every publisher/subscriber pair of the graph is there, then call ``/exo_plant/start``.
 4. While it runs: progress on stderr, ``--switch T=C`` through the standard
    SetParameters service of exo_controller once the plant's /clock reaches T,
    the bag (``--bag``) fed from raw subscriptions.
@@ -294,9 +294,11 @@ class _GraphRun:
         from diagnostic_msgs.msg import DiagnosticArray
         from rclpy.parameter_client import AsyncParameterClient
         from rosgraph_msgs.msg import Clock
+        from std_msgs.msg import String
         from std_srvs.srv import Trigger
 
-        from exo_common.ros import CLOCK_QOS, REPORT_QOS
+        from exo_common.ros import CLOCK_QOS, DESCRIPTION_QOS, REPORT_QOS
+        from exo_sim.robot import scenario_robot_description
 
         from .recorder import BagRecorder
 
@@ -307,13 +309,18 @@ class _GraphRun:
         node.create_subscription(Clock, "/clock", self._on_clock, CLOCK_QOS)
         node.create_subscription(DiagnosticArray, "/diagnostics", self._on_diagnostics,
                                  REPORT_QOS)
+        # the leg for viewers, latched: robot_state_publisher's role in a ROS 2 bring-up
+        description = scenario_robot_description(scenario)
+        node.create_publisher(String, "/robot_description", DESCRIPTION_QOS).publish(
+            String(data=description))
         if request.bag is not None:
             self.recorder = BagRecorder(
                 rclpy.create_node("exo_recorder", context=self.context), request.bag,
                 {"exo.scenario": scenario.name, "exo.controller": request.controller,
                  "exo.mode": request.mode, "exo.dt": repr(self.dt),
                  "exo.parameters": json.dumps(run_parameters(request, self.duration))},
-                self.samples, self.dt_ns)
+                self.samples, self.dt_ns, description,
+                (scenario.plant.model.params.L1, scenario.plant.model.params.L2))
         self.start_client = node.create_client(Trigger, "/exo_plant/start")
         self.resume_client = node.create_client(Trigger, "/exo_plant/resume")
         self.timing_client = node.create_client(Trigger, "/exo_plant/timing")

@@ -6,6 +6,11 @@ loop, takes every queued message at once, so recording costs one call per loop
 instead of one executor round per message. Each message is stamped with its own header
 stamp (sample time in lockstep): every recorded type starts with a
 builtin_interfaces/Time (a Header's stamp, or /clock's clock).
+
+The bag also holds the leg, so that a viewer (Foxglove) draws it moving: the run's URDF as
+/robot_description (std_msgs/String, offered transient local, at time 0), and the frames
+of each /joint_states sample as /tf (tf2_msgs/msg/TFMessage: pelvis -> thigh -> shank ->
+foot, exo_plant.kinematics), stamped with that sample.
 """
 from __future__ import annotations
 
@@ -14,6 +19,14 @@ from pathlib import Path
 
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.qos import QoSProfile
+from rosbags.interfaces import (
+    Qos,
+    QosDurability,
+    QosHistory,
+    QosLiveliness,
+    QosReliability,
+    QosTime,
+)
 from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import Stores, get_typestore
 from rosgraph_msgs.msg import Clock
@@ -21,7 +34,9 @@ from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
 
 from exo_common import rclpy_private
+from exo_common.cdr import CdrError, decode_joint_state, encode_tf_message
 from exo_common.ros import CLOCK_QOS, COMMAND_QOS, REFERENCE_QOS, REPORT_QOS, STATE_QOS
+from exo_plant.kinematics import frame_transforms
 
 # Each topic's QoS, with a history of 20 s at 1 kHz: the recorder drains from the
 # orchestrator's loop, which two busy cores can hold up for a moment.
@@ -36,6 +51,10 @@ TOPICS = (
 )
 PER_SAMPLE_TOPICS = ("/joint_states", "/joint_command", "/exo/eso")  # one message per sample
 OPTIONAL_TOPICS = ("/exo/metrics", "/exo/eso")  # the run may start before they have data
+DERIVED_TOPICS = ("/robot_description", "/tf")  # written by the recorder itself
+_DESCRIPTION_QOS = Qos(QosHistory.KEEP_LAST, 1, QosReliability.RELIABLE,
+                       QosDurability.TRANSIENT_LOCAL, QosTime(0, 0), QosTime(0, 0),
+                       QosLiveliness.AUTOMATIC, QosTime(0, 0), False)
 _STAMP = struct.Struct("<iI")  # after the 4-byte CDR encapsulation header (little endian)
 
 
@@ -55,11 +74,12 @@ class _Channel:
     """One recorded topic: its raw subscription, its connection in the bag, its counts."""
 
     def __init__(self, topic: str, subscription, connection, write, samples: int,
-                 dt_ns: int):
+                 dt_ns: int, then=None):
         self.topic = topic
         self.subscription = subscription
         self.connection = connection
         self._write = write
+        self._then = then  # called with (stamp, data) after each message is written
         self._dt_ns = dt_ns
         self.count = 0
         self.unstamped = 0  # messages without a readable stamp
@@ -84,14 +104,17 @@ class _Channel:
         self.last_stamp = stamp
         self._write(self.connection, stamp, data)
         self.count += 1
+        if self._then is not None:
+            self._then(stamp, data)
 
 
 class BagRecorder:
     """Raw subscriptions on ``node`` (not spun) written to a bag at ``path``; the run has
-    ``samples`` samples, ``dt_ns`` apart."""
+    ``samples`` samples, ``dt_ns`` apart, on a leg with the URDF ``robot_description`` and
+    link lengths ``leg_lengths`` (L1, L2, m)."""
 
     def __init__(self, node, path: Path, custom_data: dict[str, str], samples: int,
-                 dt_ns: int):
+                 dt_ns: int, robot_description: str, leg_lengths: tuple[float, float]):
         if path.exists():
             raise FileExistsError(f"--bag {path}: already exists; choose a new directory")
         rclpy_private.implementation()  # drain() takes through rclpy's private API
@@ -103,19 +126,45 @@ class BagRecorder:
         for key, value in custom_data.items():
             self.writer.set_custom_data(key, value)
         self.writer.open()
+        description = self.writer.add_connection(
+            "/robot_description", "std_msgs/msg/String", typestore=typestore,
+            offered_qos_profiles=[_DESCRIPTION_QOS])
+        string = typestore.types["std_msgs/msg/String"]
+        self.writer.write(description, 0,
+                          bytes(typestore.serialize_cdr(string(data=robot_description),
+                                                        "std_msgs/msg/String")))
+        self._tf = self.writer.add_connection("/tf", "tf2_msgs/msg/TFMessage",
+                                              typestore=typestore)
+        self._leg_lengths = leg_lengths
+        self._derived = {"/robot_description": 1, "/tf": 0}
         self._channels = []
         for topic, msg_type, type_name, qos in TOPICS:
             connection = self.writer.add_connection(topic, type_name, typestore=typestore)
             deep = QoSProfile(depth=_DEPTH, reliability=qos.reliability,
                               durability=qos.durability)
             subscription = node.create_subscription(msg_type, topic, _unused, deep, raw=True)
+            then = self._write_frames if topic == "/joint_states" else None
             self._channels.append(_Channel(topic, subscription, connection, self.writer.write,
-                                           samples, dt_ns))
+                                           samples, dt_ns, then))
+
+    def _write_frames(self, stamp: int, data: bytes) -> None:
+        """/tf for the /joint_states sample ``data``; none for a malformed sample (the bag
+        has it on /joint_states, counted unstamped or not)."""
+        try:
+            sec, nanosec, _names, position, _velocity, _effort = decode_joint_state(data)
+        except CdrError:
+            return
+        if len(position) != 2:
+            return
+        transforms = frame_transforms(*self._leg_lengths, position[0], position[1])
+        self.writer.write(self._tf, stamp, encode_tf_message(sec, nanosec, transforms))
+        self._derived["/tf"] += 1
 
     @property
     def counts(self) -> dict[str, int]:
-        """Messages written per topic."""
-        return {channel.topic: channel.count for channel in self._channels}
+        """Messages written per topic, the recorder's own (DERIVED_TOPICS) included."""
+        return {**{channel.topic: channel.count for channel in self._channels},
+                **self._derived}
 
     @property
     def samples(self) -> dict[str, int]:

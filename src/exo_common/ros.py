@@ -61,6 +61,14 @@ REFERENCE_QOS = _kept(64)    # /exo/reference, in chunks
 CLOCK_QOS = _kept(500)       # /clock
 REPORT_QOS = _kept(500)      # /exo/metrics, /diagnostics
 PACING_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)  # latest /clock only
+# the plant's forward_effort commands: reliable and volatile, what ros2_controllers'
+# forward controllers subscribe with (SystemDefaultsQoS), so that any publisher matches
+# (a transient-local reader matches no volatile writer: ros2 topic pub's); a command lost
+# before matching is asked for again by the lockstep resend
+EFFORT_COMMAND_QOS = QoSProfile(depth=5000, reliability=ReliabilityPolicy.RELIABLE,
+                                durability=DurabilityPolicy.VOLATILE)
+# /robot_description: latched, as robot_state_publisher offers it
+DESCRIPTION_QOS = _kept(1)
 
 
 def hot_publisher(node, msg_type, topic, qos):

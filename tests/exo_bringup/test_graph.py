@@ -16,7 +16,9 @@ from exo_analysis.bag import bag_metrics
 from exo_analysis.series import read_series
 from exo_bringup.orchestrator import DEFAULT_RT_PRIORITY, GraphError, RunRequest, run_graph
 from exo_common.realtime import fifo_permitted
+from exo_plant.kinematics import frame_transforms
 from exo_sim.offline import Switch, run_offline
+from exo_sim.robot import scenario_robot_description
 from exo_sim.scenario import load_scenario
 from tests.exo_bringup.graphutil import children_of, start_exo_run
 
@@ -154,6 +156,44 @@ def test_the_bag_is_rosbag2_version_9_in_mcap(recorded):
               for t in info["topics_with_message_count"]}
     assert topics["/joint_states"] == 8001  # the run's samples and the safe torque off
     assert {"/exo/reference", "/joint_command", "/exo/metrics", "/clock"} <= set(topics)
+
+
+def test_the_bag_holds_the_urdf_and_the_frames_of_every_sample(recorded):
+    """Read back by the independent mcap reader: /robot_description once (offered
+    transient local), and per /joint_states sample a /tf with its stamp and its frames."""
+    _, bag = recorded
+    (path,) = bag.glob("*.mcap")
+    descriptions, frames, positions = [], {}, {}
+    with open(path, "rb") as stream:
+        reader = make_reader(stream, decoder_factories=[DecoderFactory()])
+        for _schema, channel, message, msg in reader.iter_decoded_messages(
+                topics=["/robot_description", "/tf", "/joint_states"]):
+            if channel.topic == "/robot_description":
+                descriptions.append(msg.data)
+            elif channel.topic == "/tf":
+                stamps = {t.header.stamp.sec * 10**9 + t.header.stamp.nanosec
+                          for t in msg.transforms}
+                assert stamps == {message.log_time}
+                frames[message.log_time] = msg.transforms
+            else:
+                positions[message.log_time] = tuple(msg.position)
+    assert descriptions == [scenario_robot_description(load_scenario("paper_nominal"))]
+    assert sorted(frames) == sorted(positions) and len(frames) == 8001
+    params = load_scenario("paper_nominal").plant.model.params
+    for stamp in (0, 4_000_000_000, 8_000_000_000):
+        expected = frame_transforms(params.L1, params.L2, *positions[stamp])
+        got = frames[stamp]
+        assert [(t.header.frame_id, t.child_frame_id) for t in got] == \
+            [(e.parent, e.child) for e in expected]
+        for t, e in zip(got, expected, strict=True):
+            rotation = t.transform.rotation
+            assert (rotation.x, rotation.y, rotation.z, rotation.w) == e.rotation
+            translation = t.transform.translation
+            assert (translation.x, translation.y, translation.z) == e.translation
+    info = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    (description,) = [t["topic_metadata"] for t in info["topics_with_message_count"]
+                      if t["topic_metadata"]["name"] == "/robot_description"]
+    assert description["offered_qos_profiles"][0]["durability"] == "transient_local"
 
 
 def test_bag_metrics_equal_the_live_metrics(recorded):

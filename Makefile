@@ -2,12 +2,14 @@
 # `make test-fast` runs the tests that start no ROS process (not marked `ros`), in two
 # pytest-xdist workers; a tripwire
 # (tests/tripwire) fails any process of that run that initialises a ROS context and lists it.
+# `make colcon` builds the project as the ROS 2 package exo_adrc with colcon (from PyPI) in
+# build/colcon/ and checks its installed executables (tools/colcon.sh).
 PYTHON ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: setup demo test test-fast test-stress mutation bench clean
+.PHONY: setup demo test test-fast test-stress mutation bench colcon clean
 
 setup: $(STAMP)
 
@@ -54,6 +56,9 @@ mutation: $(STAMP)
 
 bench: $(STAMP)
 	$(BIN)/exo bench --out results/bench.json
+
+colcon: $(STAMP)
+	BIN=$(abspath $(BIN)) bash tools/colcon.sh
 
 clean:
 	rm -rf $(VENV) results build src/*.egg-info mutants

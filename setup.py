@@ -1,0 +1,24 @@
+"""What colcon's ament_python build runs: the metadata are pyproject.toml's; this adds only
+the files ament needs installed, the package's marker in the ament index and its
+package.xml (``ros2 run`` and ``ros2 pkg`` find the package through them)."""
+from setuptools import Distribution, setup
+
+PACKAGE = "exo_adrc"  # the ROS package of package.xml
+
+
+class _Distribution(Distribution):
+    """colcon-python-setup-py 0.2.9 reads the settings of its dry run (``setup.py --dry-run``,
+    stopped after the configuration) back with ast.literal_eval, which fails on the
+    SpecifierSet setuptools makes of requires-python (colcon/colcon-python-setup-py#56):
+    that run gets its text. Builds keep setuptools' value, which the metadata mark static."""
+
+    def parse_config_files(self, *args, **kwargs):
+        super().parse_config_files(*args, **kwargs)
+        if self.script_args == ["--dry-run"] and self.python_requires is not None:
+            self.python_requires = self.metadata.python_requires = str(self.python_requires)
+
+
+setup(distclass=_Distribution, data_files=[
+    ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
+    (f"share/{PACKAGE}", ["package.xml"]),
+])

@@ -11,6 +11,10 @@
       position_max: [2.0071, 0.0873]      # hip 115 deg, knee +5 deg
       velocity_max: [6.0, 8.0]            # rad/s
       enforce: false            # paper scenarios: warn only
+    # exo_controller and exo_plant: how the torque goes to the leg (docs/ros2_control.md)
+    command_interface: joint_command   # joint_command (JointState) | forward_effort (Float64MultiArray)
+    forward_effort:
+      topic: /effort_controller/commands   # a JointGroupEffortController's ~/commands
 
 exo_plant:
   ros__parameters:

@@ -135,6 +135,11 @@ class Bystander:
         self._thread = threading.Thread(target=self._spin, daemon=True)
         self._thread.start()
 
+    def collect(self, msg_type, topic: str, qos) -> list:
+        """The list every message of ``topic`` this node receives is appended to (call it
+        before the run: the node is spun meanwhile)."""
+        return collect(self.node, msg_type, topic, qos)
+
     def _spin(self) -> None:
         from rclpy.executors import ExternalShutdownException
 

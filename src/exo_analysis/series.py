@@ -2,7 +2,8 @@
 
 :func:`read_series` turns a bag written by ``exo run --bag`` into aligned numpy
 arrays per sample k (t = k dt): the state, the reference, the torque u_k the
-controller commanded for that sample (from /joint_command), and the ESO state
+controller commanded for that sample (from /joint_command, or the forward_effort topic
+of a run with ``command_interface: forward_effort``), and the ESO state
 (from /exo/eso). The bag's metadata holds every node's parameters, so the true
 lumped disturbance the ESO estimates can be recomputed from the plant model:
 
@@ -17,7 +18,8 @@ from pathlib import Path
 import numpy as np
 from rosbags.typesys import Stores, get_typestore
 
-from exo_common.guard import MessageGuard
+from exo_common.commands import JOINT_COMMAND_TOPIC, command_topic
+from exo_common.guard import EffortCommandGuard, MessageGuard
 from exo_common.stamps import dt_to_ns
 from exo_controller.adrc import AdrcController, ControllerConfig
 from exo_plant.simulator import Disturbance, PlantConfig
@@ -106,9 +108,14 @@ def _read_series(path: Path) -> RunSeries:
     dt_ns = dt_to_ns(dt)
     typestore = get_typestore(Stores.ROS2_JAZZY)
     states, commands, observers, reference = {}, {}, {}, {}
+    # bags from before command_interface existed have /joint_command
+    commands_topic = command_topic({"command_interface": "joint_command",
+                                    **parameters.get("exo_controller", {})})
     # what the nodes refuse is left out here too (a bag keeps what a faulty node published)
     guards = {"/joint_states": MessageGuard(dt_ns, need_position=True, need_effort=True),
-              "/joint_command": MessageGuard(dt_ns, need_position=False, need_effort=True),
+              commands_topic: (MessageGuard(dt_ns, need_position=False, need_effort=True)
+                               if commands_topic == JOINT_COMMAND_TOPIC
+                               else EffortCommandGuard(dt_ns)),
               "/exo/eso": MessageGuard(dt_ns, need_position=True, need_effort=True)}
     with open_reader(path) as reader:
         for connection, _, data in reader.messages():
@@ -118,9 +125,11 @@ def _read_series(path: Path) -> RunSeries:
                 if sample is None:
                     continue
                 k, position, velocity, effort = sample
+                if k is None:  # an effort command without a stamp answers no known sample
+                    continue
                 if topic == "/joint_states":
                     states.setdefault(k, (position, velocity, effort))
-                elif topic == "/joint_command":
+                elif topic == commands_topic:
                     commands.setdefault(k, effort)
                 else:
                     observers.setdefault(k, (position, velocity, effort))

@@ -32,6 +32,7 @@ from pathlib import Path
 
 import yaml
 
+from exo_common.commands import command_topic
 from exo_common.errors import ExoError, UsageError
 from exo_common.realtime import RT_PRIORITY_ENV, fifo_permitted
 from exo_common.ros import PARENT_PID_ENV
@@ -172,6 +173,8 @@ class _GraphRun:
         self.dt_ns = dt_to_ns(self.dt)
         self.duration = request.duration or scenario.trajectory.duration
         self.samples = int(round(self.duration / self.dt))
+        # the controller's torque topic, the plant's too (exo_sim.scenario checks they agree)
+        self.command_topic = command_topic(scenario.parameters["exo_controller"])
         check_switches(request.switches, self.dt, self.samples)
         self.children: list[NodeProcess] = []
         self.started = False  # the plant has accepted ~/start
@@ -320,7 +323,9 @@ class _GraphRun:
                  "exo.mode": request.mode, "exo.dt": repr(self.dt),
                  "exo.parameters": json.dumps(run_parameters(request, self.duration))},
                 self.samples, self.dt_ns, description,
-                (scenario.plant.model.params.L1, scenario.plant.model.params.L2))
+                (scenario.plant.model.params.L1, scenario.plant.model.params.L2),
+                forward_effort_topic=(None if self.command_topic == "/joint_command"
+                                      else self.command_topic))
         self.start_client = node.create_client(Trigger, "/exo_plant/start")
         self.resume_client = node.create_client(Trigger, "/exo_plant/resume")
         self.timing_client = node.create_client(Trigger, "/exo_plant/timing")
@@ -360,7 +365,7 @@ class _GraphRun:
             # the run's samples each node published (once each), against which the bag's
             # and the metrics node's are counted
             "published_samples": {"/joint_states": timing.pop("published_samples"),
-                                  "/joint_command": status["answered_samples"],
+                                  self.command_topic: status["answered_samples"],
                                   "/exo/eso": status["observed_samples"]},
             "switches": switches, "lost_samples": summary["lost_samples"],
             "rejected_samples": summary["rejected_samples"],
@@ -402,7 +407,7 @@ class _GraphRun:
         # topic: (nodes that must publish it, nodes that must subscribe to it), by name so
         # that this process's own endpoints never stand in for a node's
         expected = {"/joint_states": ({"exo_plant"}, {"exo_controller", "exo_metrics"}),
-                    "/joint_command": ({"exo_controller"}, {"exo_plant"}),
+                    self.command_topic: ({"exo_controller"}, {"exo_plant"}),
                     "/exo/reference": ({"exo_trajectory"}, reference_readers),
                     "/clock": ({"exo_plant"}, {"exo_trajectory"}),
                     "/diagnostics": ({"exo_plant", "exo_controller", "exo_metrics"}, set())}

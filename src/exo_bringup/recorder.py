@@ -5,7 +5,9 @@ no executor spins: :meth:`BagRecorder.drain`, called from the orchestrator's
 loop, takes every queued message at once, so recording costs one call per loop
 instead of one executor round per message. Each message is stamped with its own header
 stamp (sample time in lockstep): every recorded type starts with a
-builtin_interfaces/Time (a Header's stamp, or /clock's clock).
+builtin_interfaces/Time (a Header's stamp, or /clock's clock), but the forward_effort
+commands (std_msgs/Float64MultiArray on the effort topic, recorded in place of
+/joint_command), whose stamp is in their layout (exo_common.cdr.decode_effort_command).
 
 The bag also holds the leg, so that a viewer (Foxglove) draws it moving: the run's URDF as
 /robot_description (std_msgs/String, offered transient local, at time 0), and the frames
@@ -31,10 +33,11 @@ from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import Stores, get_typestore
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
 from trajectory_msgs.msg import JointTrajectory
 
 from exo_common import rclpy_private
-from exo_common.cdr import CdrError, decode_joint_state, encode_tf_message
+from exo_common.cdr import CdrError, decode_effort_command, decode_joint_state, encode_tf_message
 from exo_common.ros import CLOCK_QOS, COMMAND_QOS, REFERENCE_QOS, REPORT_QOS, STATE_QOS
 from exo_plant.kinematics import frame_transforms
 
@@ -70,12 +73,21 @@ def stamp_ns(data: bytes) -> int | None:
     return sec * 1_000_000_000 + nanosec
 
 
+def effort_stamp_ns(data: bytes) -> int | None:
+    """The stamp of a forward_effort command, in nanoseconds; None as :func:`stamp_ns`."""
+    try:
+        return decode_effort_command(data)[0]
+    except CdrError:
+        return None
+
+
 class _Channel:
     """One recorded topic: its raw subscription, its connection in the bag, its counts."""
 
     def __init__(self, topic: str, subscription, connection, write, samples: int,
-                 dt_ns: int, then=None):
+                 dt_ns: int, then=None, per_sample: bool = False, stamp=stamp_ns):
         self.topic = topic
+        self._stamp = stamp
         self.subscription = subscription
         self.connection = connection
         self._write = write
@@ -86,11 +98,11 @@ class _Channel:
         self.last_stamp = 0
         # per-sample topics: which of the run's samples 0..samples-1 the bag holds (a resent
         # sample, one out of order and the plant's sample after the run count once or not)
-        self._seen = bytearray(samples if topic in PER_SAMPLE_TOPICS else 0)
+        self._seen = bytearray(samples if per_sample else 0)
         self.samples = 0
 
     def write(self, data: bytes) -> None:
-        stamp = stamp_ns(data)
+        stamp = self._stamp(data)
         if stamp is None:
             # the bag records what was published, also a malformed message (a faulty
             # node's): at the topic's last stamp, and counted
@@ -111,10 +123,12 @@ class _Channel:
 class BagRecorder:
     """Raw subscriptions on ``node`` (not spun) written to a bag at ``path``; the run has
     ``samples`` samples, ``dt_ns`` apart, on a leg with the URDF ``robot_description`` and
-    link lengths ``leg_lengths`` (L1, L2, m)."""
+    link lengths ``leg_lengths`` (L1, L2, m). With ``forward_effort_topic`` the commands
+    are recorded from there (command_interface: forward_effort) instead of /joint_command."""
 
     def __init__(self, node, path: Path, custom_data: dict[str, str], samples: int,
-                 dt_ns: int, robot_description: str, leg_lengths: tuple[float, float]):
+                 dt_ns: int, robot_description: str, leg_lengths: tuple[float, float],
+                 forward_effort_topic: str | None = None):
         if path.exists():
             raise FileExistsError(f"--bag {path}: already exists; choose a new directory")
         rclpy_private.implementation()  # drain() takes through rclpy's private API
@@ -138,14 +152,24 @@ class BagRecorder:
         self._leg_lengths = leg_lengths
         self._derived = {"/robot_description": 1, "/tf": 0}
         self._channels = []
-        for topic, msg_type, type_name, qos in TOPICS:
+        topics = TOPICS
+        self.per_sample_topics = PER_SAMPLE_TOPICS
+        if forward_effort_topic is not None:
+            effort = (forward_effort_topic, Float64MultiArray, "std_msgs/msg/Float64MultiArray",
+                      COMMAND_QOS)
+            topics = tuple(effort if row[0] == "/joint_command" else row for row in TOPICS)
+            self.per_sample_topics = tuple(forward_effort_topic if t == "/joint_command" else t
+                                           for t in PER_SAMPLE_TOPICS)
+        for topic, msg_type, type_name, qos in topics:
             connection = self.writer.add_connection(topic, type_name, typestore=typestore)
             deep = QoSProfile(depth=_DEPTH, reliability=qos.reliability,
                               durability=qos.durability)
             subscription = node.create_subscription(msg_type, topic, _unused, deep, raw=True)
             then = self._write_frames if topic == "/joint_states" else None
-            self._channels.append(_Channel(topic, subscription, connection, self.writer.write,
-                                           samples, dt_ns, then))
+            self._channels.append(_Channel(
+                topic, subscription, connection, self.writer.write, samples, dt_ns, then,
+                topic in self.per_sample_topics,
+                effort_stamp_ns if topic == forward_effort_topic else stamp_ns))
 
     def _write_frames(self, stamp: int, data: bytes) -> None:
         """/tf for the /joint_states sample ``data``; none for a malformed sample (the bag
@@ -170,7 +194,7 @@ class BagRecorder:
     def samples(self) -> dict[str, int]:
         """Samples of the run recorded per per-sample topic, each once."""
         return {channel.topic: channel.samples for channel in self._channels
-                if channel.topic in PER_SAMPLE_TOPICS}
+                if channel.topic in self.per_sample_topics}
 
     @property
     def unstamped(self) -> dict[str, int]:
@@ -192,7 +216,7 @@ class BagRecorder:
     def complete(self, samples: int) -> bool:
         """Every sample of the run, its command and its observer state recorded."""
         recorded = self.samples
-        return all(recorded[topic] >= samples for topic in PER_SAMPLE_TOPICS)
+        return all(recorded[topic] >= samples for topic in self.per_sample_topics)
 
     def close(self) -> None:
         self.drain()

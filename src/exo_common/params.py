@@ -8,6 +8,7 @@ with the same message (modelled on generate_parameter_library's wording).
 from __future__ import annotations
 
 import math
+import re
 from dataclasses import dataclass
 
 from .errors import ExoError
@@ -38,7 +39,8 @@ class ParamSpec:
     ``type`` is one of ``double``, ``int``, ``bool``, ``string``,
     ``double_array``. ``low``/``high`` bound numbers (and every element of a
     ``double_array``); ``low_open`` makes the lower bound exclusive (x > low).
-    ``choices`` restricts strings. ``length`` fixes an array's size.
+    ``choices`` restricts strings, and so does ``pattern`` (a regular expression the
+    whole string must match). ``length`` fixes an array's size.
     ``read_only`` marks structure that cannot change once a node runs.
     """
 
@@ -52,11 +54,14 @@ class ParamSpec:
     choices: tuple[str, ...] = ()
     length: int | None = None
     read_only: bool = False
+    pattern: str = ""
 
     def allowed(self) -> str:
         """The allowed values in words, for error messages and descriptors."""
         if self.choices:
             return "one of " + ", ".join(repr(c) for c in self.choices)
+        if self.pattern:
+            return f"a string matching {self.pattern}"
         parts = []
         if self.low is not None:
             parts.append(f"{'>' if self.low_open else '>='} {self.low:g}")
@@ -90,7 +95,8 @@ class ParamSpec:
                 raise ParameterError(self.name, f"expected {self.allowed()}, {got}")
             return value
         if self.type == "string":
-            if not isinstance(value, str) or (self.choices and value not in self.choices):
+            if not isinstance(value, str) or (self.choices and value not in self.choices) \
+                    or (self.pattern and not re.fullmatch(self.pattern, value)):
                 raise ParameterError(self.name, f"expected {self.allowed()}, {got}")
             return value
         if self.type == "int":

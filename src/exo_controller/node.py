@@ -3,8 +3,11 @@
 Subscribes /joint_states and /exo/reference; for every new state sample k it
 publishes /joint_command (sensor_msgs/JointState, effort = torque [hip, knee])
 stamped with that sample's stamp, as soon as the reference for sample k is
-there. A repeated sample (the plant asking again in lockstep) is answered with
-the same command again; these rules, the safety latch's and the switch's are
+there; with ``command_interface: forward_effort`` it publishes the torque as
+std_msgs/Float64MultiArray on ``forward_effort.topic`` instead, for a ros2_control
+robot's JointGroupEffortController, the stamp in its layout (docs/ros2_control.md).
+A repeated sample (the plant asking again in lockstep) is answered with the same
+command again; these rules, the safety latch's and the switch's are
 exo_controller.answer's.
 
 ``controller_type`` (pd_adrc | sm_adrc | st_adrc | computed_torque | pid) can be set at
@@ -31,11 +34,13 @@ import threading
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory
 
 from exo_common import ros
-from exo_common.cdr import JointStateEncoder
+from exo_common.cdr import EffortCommandEncoder, JointStateEncoder
+from exo_common.commands import command_topic
 from exo_common.guard import MessageGuard
 from exo_common.stamps import JOINTS, dt_to_ns
 from exo_trajectory.buffer import ReferenceBuffer
@@ -65,10 +70,15 @@ class ControllerNode(Node):
         self.rules = AnswerRules(self.controller, self.safety, self.dt)
         self._waiting = None  # newest state sample whose reference has not arrived
         self._encoder = JointStateEncoder(JOINTS)
+        forward_effort = values["command_interface"] == "forward_effort"
+        # either encoder's encode(sec, nanosec, effort=torque) gives the command's bytes
+        self._command_encoder = EffortCommandEncoder(JOINTS) if forward_effort else self._encoder
         self._command = b""
-        self.answered = 0  # samples answered on /joint_command (each once; repeats not counted)
+        self.answered = 0  # samples answered (each once; repeats not counted)
         self.observed = 0  # samples whose observer state went out on /exo/eso
-        self.command_pub = ros.hot_publisher(self, JointState, "/joint_command", ros.COMMAND_QOS)
+        self.command_pub = ros.hot_publisher(
+            self, Float64MultiArray if forward_effort else JointState, command_topic(values),
+            ros.COMMAND_QOS)
         self.observer_pub = (ros.hot_publisher(self, JointState, "/exo/eso", ros.COMMAND_QOS)
                              if values["publish_observer"] else None)
         self.diagnostics_pub = ros.diagnostics_publisher(self, self._on_diagnostics_timer)
@@ -125,7 +135,7 @@ class ControllerNode(Node):
             raise ros.StopNode(1, f"sample {index} (t = {index * self.dt:.3f} s): "
                                   f"{type(rules.error).__name__}: {rules.error}")
         sec, nanosec = divmod(index * self.dt_ns, 1_000_000_000)
-        self._command = self._encoder.encode(sec, nanosec, (), (), rules.torque)
+        self._command = self._command_encoder.encode(sec, nanosec, effort=rules.torque)
         self.command_pub.publish(self._command)
         self.answered += 1
         if code == answer.FAULTED:  # safe torque off from here on, latched

@@ -3,7 +3,10 @@
 Publishes ``/joint_states`` (hip, knee: the encoders' position and velocity, and effort =
 the actuator's torque applied up to that sample; exo_plant.simulator) stamped k dt, and
 ``/clock`` every ``clock_period``, at the last sample and at a hold; takes
-``/joint_command`` (effort = torque, stamped with the sample it answers). ``mode``
+``/joint_command`` (effort = torque, stamped with the sample it answers), or with
+``command_interface: forward_effort`` std_msgs/Float64MultiArray on ``forward_effort.topic``
+(/effort_controller/commands), as a ros2_control robot's JointGroupEffortController
+(docs/ros2_control.md; in lockstep an unstamped one is refused). ``mode``
 lockstep (the command for sample k integrates and publishes k+1, with resends, a give-up
 and ``lockstep.hold_at``) or realtime (a 1 kHz timer integrates each due sample with the
 latest command, under the ``command_timeout`` watchdog): the rules are
@@ -31,12 +34,14 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory
 
 from exo_common import ros
 from exo_common.cdr import JointStateEncoder
-from exo_common.guard import MessageGuard
+from exo_common.commands import command_topic
+from exo_common.guard import EffortCommandGuard, MessageGuard
 from exo_common.stamps import dt_to_ns
 from exo_trajectory.messages import ReferenceReader
 
@@ -46,7 +51,8 @@ from .simulator import JOINTS, PlantConfig, PlantSimulator, StateDivergedError, 
 from .timing import TimingStats
 from .watchdog import CommandWatchdog
 
-_REFUSED = {stepping.AHEAD: "stamp_ahead", stepping.BACKWARDS: "stamp_backwards"}
+_REFUSED = {stepping.AHEAD: "stamp_ahead", stepping.BACKWARDS: "stamp_backwards",
+            stepping.UNSTAMPED: "stamp_missing"}
 
 
 class PlantNode(Node):
@@ -61,7 +67,9 @@ class PlantNode(Node):
         self.resend_period = values["lockstep.resend_period"]
         self.command_timeout = values["lockstep.command_timeout"]
         self.watchdog = CommandWatchdog(values["command_timeout"], dt)
-        self.guard = MessageGuard(self.dt_ns, need_position=False, need_effort=True)
+        self.forward_effort = values["command_interface"] == "forward_effort"
+        self.guard = (EffortCommandGuard(self.dt_ns) if self.forward_effort else
+                      MessageGuard(self.dt_ns, need_position=False, need_effort=True))
         self.sim = PlantSimulator.from_config(self.config)
         samples = int(round(values["duration"] / dt))
         self.timing = TimingStats(samples)
@@ -79,7 +87,12 @@ class PlantNode(Node):
         self.state_pub = ros.hot_publisher(self, JointState, "/joint_states", ros.STATE_QOS)
         self.clock_pub = self.create_publisher(Clock, "/clock", ros.CLOCK_QOS)
         self.hot_path = ros.HotPath(self)
-        self.hot_path.subscribe(JointState, "/joint_command", self._on_command, ros.COMMAND_QOS)
+        if self.forward_effort:
+            self.hot_path.subscribe(Float64MultiArray, command_topic(values), self._on_command,
+                                    ros.EFFORT_COMMAND_QOS)
+        else:
+            self.hot_path.subscribe(JointState, command_topic(values), self._on_command,
+                                    ros.COMMAND_QOS)
         for service, handler in (("~/start", self._on_start), ("~/resume", self._on_resume),
                                  ("~/timing", self._on_timing)):
             self.create_service(Trigger, service, handler)

@@ -1,4 +1,5 @@
 """Parameters of the plant node: the simulator's plus how a run is paced."""
+from exo_common.commands import COMMAND_INTERFACE_SPECS
 from exo_common.params import ParamSpec
 
 from .simulator import PLANT_PARAM_SPECS
@@ -28,4 +29,4 @@ PLANT_NODE_PARAM_SPECS = PLANT_PARAM_SPECS + (
     ParamSpec("lockstep.command_timeout", "double", 10.0,
               "lockstep: end the run with an error when no command came for this "
               "wall time, s", low=0.0, low_open=True, high=3600.0),
-)
+) + COMMAND_INTERFACE_SPECS

@@ -12,10 +12,12 @@ plant, and ``command`` says what follows: ``PUBLISH`` the new sample, ``HOLD`` a
 follows the run is the node's safe torque off). A command for a later sample, or for the
 sample held at (not published yet), is ``AHEAD``; one older than the sample before it
 ``BACKWARDS`` (an answer to the sample before is the controller answering a resent sample
-again: ``IGNORED``). While it waits, ``watch(now)`` says ``RESEND`` after
-``resend_period`` without publishing, and ``GIVE_UP`` after ``command_timeout`` without an
-advance. ``hold_index`` = H (set by ``hold_at(T)``: the first sample at or after T) holds
-the run when sample H is reached, before it is published, until :meth:`LockstepRules.resume`.
+again: ``IGNORED``); one that says no sample (index None: an unstamped forward_effort
+command) is ``UNSTAMPED``, refused, since the handshake cannot tell what it answers. While
+it waits, ``watch(now)`` says ``RESEND`` after ``resend_period`` without publishing, and
+``GIVE_UP`` after ``command_timeout`` without an advance. ``hold_index`` = H (set by
+``hold_at(T)``: the first sample at or after T) holds the run when sample H is reached,
+before it is published, until :meth:`LockstepRules.resume`.
 
 Realtime (:class:`RealtimeRules`): sample k is due at its schedule's ``deadline(k)``; a
 wake-up at ``now`` integrates every due sample (``due(now)`` of them, a catch-up after a
@@ -23,8 +25,12 @@ stall), each with the newest command unless the watchdog, judging at that sample
 time, cuts the torque to zero (safe torque off: the actuator's output is zero at once,
 whatever its lag or delay line held; ``step`` says how the torque changed; ``finished``
 whether the run is over: the wake-up due after the run's last sample integrates nothing).
-A plant more than MAX_LAG_S behind its schedule (``FELL_BEHIND``) ends the run instead of
-publishing the whole gap in one burst.
+An unstamped command (index None: a Float64MultiArray from a publisher that does not
+stamp, as a real robot's JointGroupEffortController gets them) is taken as the newest on
+arrival, as that controller takes it: it counts as answering the sample published last,
+so the watchdog judges it by its arrival time alone. A plant more than MAX_LAG_S behind
+its schedule (``FELL_BEHIND``) ends the run instead of publishing the whole gap in one
+burst.
 
 Times are seconds on one monotonic clock, passed in: nothing here reads a clock or logs.
 Codes are small ints; torques are (hip, knee) tuples.
@@ -52,6 +58,7 @@ BACKWARDS = 5
 ACCEPTED = 6
 RESEND = 7
 GIVE_UP = 8
+UNSTAMPED = 9
 FELL_BEHIND = -1
 
 # realtime: how the torque of a sample changed from the sample before
@@ -88,8 +95,10 @@ class LockstepRules:
         self.awaiting = self.sim.k
         self.waiting_since = now
 
-    def command(self, index: int, torque: tuple[float, float], now: float) -> int:
-        """A valid command for sample ``index`` arrived at ``now``."""
+    def command(self, index: int | None, torque: tuple[float, float], now: float) -> int:
+        """A valid command for sample ``index`` (None: unstamped) arrived at ``now``."""
+        if index is None:
+            return UNSTAMPED
         if index == self.awaiting:
             k = index + 1  # the sample this command integrates
             if k >= self.samples:
@@ -173,16 +182,20 @@ class RealtimeRules:
         self.running = True
         self.timer_origin = now
 
-    def command(self, index: int, torque: tuple[float, float], now: float) -> int:
+    def command(self, index: int | None, torque: tuple[float, float], now: float) -> int:
         """A valid command for sample ``index`` arrived at ``now``: ACCEPTED as the newest
-        (applied from the next due sample), AHEAD or BACKWARDS (older than the newest)."""
+        (applied from the next due sample), AHEAD or BACKWARDS (older than the newest);
+        unstamped (None), ACCEPTED as answering the sample published last."""
         if not self.running:
             return IGNORED
         k = self.sim.k
-        if index > k:
+        stamped = index is not None
+        if not stamped:
+            index = k
+        elif index > k:
             return AHEAD
         self.timing.command(index, now, current=k)
-        if index <= self.latest_index:
+        if stamped and index <= self.latest_index:
             return BACKWARDS
         self.latest_index = index
         self.latest_torque = torque

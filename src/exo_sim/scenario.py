@@ -260,6 +260,16 @@ def _check_across_nodes(resolved: dict, origin: dict, last: Path) -> None:
         return origin.get((node, key), str(last))
 
     plant, trajectory = resolved["exo_plant"], resolved["exo_trajectory"]
+    controller = resolved["exo_controller"]
+    # else the plant listens where no torque comes (the topic matters in forward_effort only)
+    keys = ["command_interface"]
+    if plant["command_interface"] == "forward_effort":
+        keys.append("forward_effort.topic")
+    for key in keys:
+        if controller[key] != plant[key]:
+            raise ScenarioError(
+                f"{where('exo_controller', key)}: exo_controller.{key}: expected the plant's "
+                f"{key} ({plant[key]!r}; set both, or in /**), got {controller[key]!r}")
     if trajectory["lookahead"] <= plant["clock_period"]:
         raise ScenarioError(
             f"{where('exo_trajectory', 'lookahead')}: exo_trajectory.lookahead: expected more "

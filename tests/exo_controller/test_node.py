@@ -223,3 +223,28 @@ def test_a_diverging_observer_ends_the_node_naming_the_divergence(graph):
     with pytest.raises(StopNode, match=r"sample 1 \(t = 0\.001 s\): DivergenceError: "):
         graph.spin_until(lambda: False, timeout=5.0)
     assert len(commands) == 1  # no command for the sample it could not compute
+
+
+def test_forward_effort_answers_each_sample_on_the_effort_topic_in_joint_order(graph):
+    """The same torques as on /joint_command, as a typed std_msgs/Float64MultiArray a
+    JointGroupEffortController takes (data in joint order), the sample in the layout."""
+    from std_msgs.msg import Float64MultiArray
+
+    from exo_common.cdr import decode_effort_command
+
+    plain = _controller_rig(graph)
+    _, test, states, reference, joint_commands = _controller_rig(
+        graph, command_interface="forward_effort")  # a second controller beside the first
+    typed = collect(test, Float64MultiArray, "/effort_controller/commands", 10)
+    raw = collect(test, Float64MultiArray, "/effort_controller/commands", COMMAND_QOS, raw=True)
+    reference.publish(reference_message(PROFILE, 0, 10, 0.001, DT_NS))
+    for k in range(3):
+        assert graph.spin_until(lambda: states.get_subscription_count() >= 2)
+        states.publish(state_message(k, (0.4 + 0.01 * k, -0.1)))
+        assert graph.spin_until(lambda k=k: len(typed) == len(raw) == k + 1
+                                and len(plain[4]) == k + 1), k
+    assert [decode_effort_command(data)[0] for data in raw] == [0, DT_NS, 2 * DT_NS]
+    assert len(joint_commands) == 3  # the plain controller's: none from the effort one
+    for msg, data in zip(typed, plain[4], strict=True):
+        assert tuple(msg.data) == decode_joint_state(data)[-1]  # [hip, knee]
+        assert msg.layout.data_offset == 0 and msg.layout.dim[0].label == "hip,knee"

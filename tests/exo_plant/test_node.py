@@ -42,7 +42,8 @@ def _lockstep_plant(graph, **parameters):
     commands = test.create_publisher(JointState, "/joint_command", COMMAND_QOS)
     assert call_trigger(graph, test, "/exo_plant/start").success
     assert graph.spin_until(lambda: len(states) == 1)
-    graph.spin_until(lambda: commands.get_subscription_count() > 0)
+    if not plant.forward_effort:  # which listens on its effort topic instead
+        graph.spin_until(lambda: commands.get_subscription_count() > 0)
     return plant, test, states, commands
 
 
@@ -154,12 +155,14 @@ def test_lockstep_ends_with_a_clear_error_when_no_command_comes(graph):
 
 
 @contextlib.contextmanager
-def _realtime_plant(graph):
+def _realtime_plant(graph, **parameters):
     """A realtime plant whose 1 kHz loop runs in a thread of its own, and a tester node;
     the context is shut down (ending the loop) before anything is destroyed."""
+    overrides = {"mode": "realtime", "initial_state": "explicit", "duration": 5.0,
+                 **parameters}
     plant = graph.add(PlantNode(context=graph.context, parameter_overrides=[
-        Parameter("mode", value="realtime"), Parameter("initial_state", value="explicit"),
-        Parameter("duration", value=5.0)]), serve_hot_path=False)
+        Parameter(name, value=value) for name, value in overrides.items()]),
+        serve_hot_path=False)
     failures = []
 
     def tick():
@@ -229,6 +232,70 @@ def test_the_watchdog_releases_on_a_fresh_command_and_catches_a_lagging_one(grap
         ticks = plant.timing.watchdog_ticks
         assert graph.spin_until(lambda: plant.timing.watchdog_ticks > ticks + 10, timeout=2.0)
         assert plant.rules.applied == (0.0, 0.0)  # never the 9 N m meant for a state long gone
+
+
+FORWARD_EFFORT = {"command_interface": "forward_effort"}
+
+
+def _effort_command(data, stamp_ns=None):
+    """A std_msgs/Float64MultiArray as rclpy builds it; stamped in the layout as
+    exo_controller stamps it, or with no layout (as ros2 topic pub sends it)."""
+    from std_msgs.msg import Float64MultiArray, MultiArrayDimension
+
+    msg = Float64MultiArray(data=list(data))
+    if stamp_ns is not None:
+        msg.layout.dim = [MultiArrayDimension(label="hip,knee", size=2, stride=2),
+                          MultiArrayDimension(label=f"stamp_ns={stamp_ns}", size=1, stride=1)]
+    return msg
+
+
+def _effort_publisher(graph, test, topic="/effort_controller/commands"):
+    """A publisher with rclcpp's SystemDefaultsQoS (reliable, volatile, depth 10), what a
+    ros2_control user's tools publish with; once the plant subscribes to it."""
+    from std_msgs.msg import Float64MultiArray
+
+    publisher = test.create_publisher(Float64MultiArray, topic, 10)
+    assert graph.spin_until(lambda: publisher.get_subscription_count() > 0)
+    return publisher
+
+
+def test_forward_effort_lockstep_advances_on_stamped_arrays_and_refuses_the_rest(graph):
+    plant, test, states, joint_commands = _lockstep_plant(graph, **FORWARD_EFFORT)
+    efforts = _effort_publisher(graph, test)
+    assert joint_commands.get_subscription_count() == 0  # it listens on the effort topic only
+    for msg in (_effort_command((9.0, 9.0)),                     # no stamp: what does it answer?
+                _effort_command((9.0, 9.0, 9.0), stamp_ns=0),    # not one value per joint
+                _effort_command((math.inf, 9.0), stamp_ns=0),
+                _effort_command((9.0, 9.0), stamp_ns=5 * DT_NS)):  # ahead
+        efforts.publish(msg)
+    assert graph.spin_until(lambda: plant.guard.refused_total == 4)
+    assert plant.sim.k == 0 and plant.rules.applied == (0.0, 0.0)
+    assert {reason: n for reason, n in plant.guard.refused.items() if n} == dict.fromkeys(
+        ("stamp_missing", "wrong_size", "non_finite", "stamp_ahead"), 1)
+    efforts.publish(_effort_command((3.0, -1.0), stamp_ns=0))
+    assert graph.spin_until(lambda: stamp_ns(states[-1]) == DT_NS)
+    assert decode_joint_state(states[-1])[-1] == (3.0, -1.0) and plant.sim.k == 1
+
+
+def test_forward_effort_listens_on_the_topic_it_is_given(graph):
+    plant, test, states, _ = _lockstep_plant(graph, **FORWARD_EFFORT,
+                                             **{"forward_effort.topic": "/leg/commands"})
+    efforts = _effort_publisher(graph, test, "/leg/commands")
+    efforts.publish(_effort_command((2.0, 1.0), stamp_ns=0))
+    assert graph.spin_until(lambda: plant.sim.k == 1)
+
+
+def test_in_realtime_an_unstamped_effort_array_is_applied_on_arrival_under_the_watchdog(graph):
+    """As a robot's JointGroupEffortController takes it: the newest wins; silence cuts it."""
+    with _realtime_plant(graph, **FORWARD_EFFORT) as (plant, test):
+        efforts = _effort_publisher(graph, test)
+        assert call_trigger(graph, test, "/exo_plant/start").success
+        efforts.publish(_effort_command((7.0, -3.0)))
+        efforts.publish(_effort_command((6.0, -2.0)))  # within one tick: still the newest
+        assert graph.spin_until(lambda: plant.rules.applied == (6.0, -2.0), timeout=2.0)
+        assert graph.spin_until(lambda: plant.timing.watchdog_ticks > 50, timeout=3.0)
+        assert plant.rules.applied == (0.0, 0.0)  # safe torque off
+        assert plant.guard.refused_total == 0
 
 
 def _torque_reports(test):

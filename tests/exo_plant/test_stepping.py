@@ -252,6 +252,23 @@ def test_realtime_commands_ahead_or_older_than_the_newest_are_refused():
     assert rules.timing.commands == 3  # the one ahead is not counted
 
 
+def test_an_unstamped_command_is_refused_in_lockstep_and_moves_nothing():
+    rules = _lockstep()
+    assert rules.command(None, TORQUE, 1.0) == stepping.UNSTAMPED
+    assert rules.sim.k == 0 and rules.awaiting == 0 and rules.applied == (0.0, 0.0)
+
+
+def test_in_realtime_an_unstamped_command_is_the_newest_on_arrival_under_the_watchdog():
+    rules = _realtime()
+    _wake(rules, ORIGIN + 0.0022)
+    assert rules.command(None, (1.0, 1.0), ORIGIN + 0.0023) == stepping.ACCEPTED
+    assert rules.command(None, TORQUE, ORIGIN + 0.0024) == stepping.ACCEPTED  # still k = 2
+    assert rules.latest_index == 2 and rules.latest_torque is TORQUE
+    changes = [_wake(rules, ORIGIN + k * DT + 0.0002) for k in range(3, 7)]
+    assert rules.applied == (0.0, 0.0)  # 3.8 ms after it arrived: cut, as a silent one
+    assert changes == [[stepping.KEPT]] * 3 + [[stepping.OFF_SILENT]]
+
+
 def test_a_realtime_command_before_the_start_is_ignored():
     rules = RealtimeRules(_sim(), 10, CommandWatchdog(WATCHDOG_TIMEOUT, DT), TimingStats(10))
     assert rules.command(0, TORQUE, ORIGIN) == stepping.IGNORED

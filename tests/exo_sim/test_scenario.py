@@ -177,3 +177,46 @@ def test_a_missing_params_file_is_refused_naming_it(tmp_path):
     path = tmp_path / "absent.yaml"
     with pytest.raises(ScenarioError, match=f"^{path}: cannot read"):
         load_scenario("paper_nominal", params_files=(path,))
+
+
+def test_forward_effort_set_in_the_wildcard_section_reaches_the_controller_and_the_plant(
+        tmp_path):
+    path = _params_file(tmp_path, "/**:\n  ros__parameters:\n    command_interface: "
+                                  "forward_effort\n    forward_effort: {topic: /leg/commands}\n")
+    scenario = load_scenario("paper_nominal", params_files=(path,))
+    for node in ("exo_controller", "exo_plant"):
+        assert scenario.parameters[node]["command_interface"] == "forward_effort"
+        assert scenario.parameters[node]["forward_effort.topic"] == "/leg/commands"
+
+
+@pytest.mark.parametrize("text, key", [
+    ("exo_plant:\n  ros__parameters: {command_interface: forward_effort}\n",
+     "exo_controller.command_interface"),
+    ("/**:\n  ros__parameters: {command_interface: forward_effort}\nexo_plant:\n"
+     "  ros__parameters:\n    forward_effort: {topic: /other/commands}\n",
+     "exo_controller.forward_effort.topic"),
+])
+def test_a_command_interface_the_plant_does_not_share_is_refused_naming_file_and_key(
+        tmp_path, text, key):
+    path = _params_file(tmp_path, text)
+    with pytest.raises(ScenarioError) as refused:
+        load_scenario("paper_nominal", params_files=(path,))
+    message = str(refused.value)
+    assert key in message and "\n" not in message
+    assert message.startswith(str(config_dir() / DEFAULTS_FILE))  # the controller's value
+
+
+def test_the_topic_is_the_plants_concern_only_in_forward_effort(tmp_path):
+    path = _params_file(tmp_path, "exo_plant:\n  ros__parameters:\n"
+                                  "    forward_effort: {topic: /other/commands}\n")
+    assert load_scenario("paper_nominal", params_files=(path,))
+
+
+@pytest.mark.parametrize("topic", ["effort_controller/commands", "/a b", "/a//b", "/a__b",
+                                   "/1st", "/a/"])
+def test_a_forward_effort_topic_that_is_no_absolute_topic_name_is_refused(tmp_path, topic):
+    path = _params_file(tmp_path, f"/**:\n  ros__parameters:\n    forward_effort: "
+                                  f"{{topic: '{topic}'}}\n")
+    with pytest.raises(ScenarioError, match=r"forward_effort\.topic: expected a string "
+                                            "matching"):
+        load_scenario("paper_nominal", params_files=(path,))

@@ -29,18 +29,30 @@ def _clone(dest: Path) -> Path:
     return dest
 
 
-def _make_colcon(clone: Path) -> subprocess.CompletedProcess:
-    """`make colcon` in the clone with this venv as its VENV. ``-o`` keeps make from setting
-    the venv up again: the clone's requirement files are newer than the venv's stamp."""
+def _environment() -> dict:
+    """This environment less what points at this venv's ROS set-up, the checkout, a
+    workspace or an outer make."""
     env = dict(os.environ)
-    # nothing that points at this venv's ROS set-up, the checkout, or an outer make
     for name in ("_ROS_WHEELS_BOOTSTRAP_COMPLETE", "LD_LIBRARY_PATH", "PYTHONPATH",
                  "EXO_CONFIG_DIR", "AMENT_PREFIX_PATH", "COLCON_PREFIX_PATH", "MAKEFLAGS",
                  "MAKELEVEL", "MFLAGS"):
         env.pop(name, None)
+    return env
+
+
+def _make_colcon(clone: Path) -> subprocess.CompletedProcess:
+    """`make colcon` in the clone with this venv as its VENV. ``-o`` keeps make from setting
+    the venv up again: the clone's requirement files are newer than the venv's stamp."""
     return subprocess.run(["make", "--no-print-directory", "-C", str(clone), "colcon",
                            f"VENV={sys.prefix}", "-o", f"{sys.prefix}/.installed"],
-                          env=env, capture_output=True, text=True, timeout=300)
+                          env=_environment(), capture_output=True, text=True, timeout=300)
+
+
+def _colcon_build(workspace: Path, *args) -> subprocess.CompletedProcess:
+    """``colcon build`` with its defaults in a workspace, as a user of ROS 2 runs it."""
+    return subprocess.run([str(Path(sys.prefix) / "bin" / "colcon"), "build", *args],
+                          cwd=workspace, env=_environment(), capture_output=True, text=True,
+                          timeout=300)
 
 
 @pytest.fixture(scope="module")
@@ -110,3 +122,21 @@ def test_a_build_that_puts_the_scripts_elsewhere_fails_naming_the_first(tmp_path
     assert result.returncode != 0
     script = _prefix(clone) / "lib" / PACKAGE / "exo"
     assert f"make colcon: {script}: missing or not executable" in result.stderr.splitlines()
+
+
+def test_colcon_build_in_a_workspace_with_the_clone_in_src(tmp_path):
+    _clone(tmp_path / "src" / "exo-adrc")
+    result = _colcon_build(tmp_path)
+    assert result.returncode == 0, result.stdout + result.stderr
+    for script in SCRIPTS:
+        path = tmp_path / "install" / PACKAGE / "lib" / PACKAGE / script
+        assert path.is_file() and os.access(path, os.X_OK), path
+
+
+def test_a_symlink_install_is_refused_in_one_line(tmp_path):
+    _clone(tmp_path / "src" / "exo-adrc")
+    result = _colcon_build(tmp_path, "--symlink-install")
+    assert result.returncode != 0
+    assert (f"{tmp_path}/build/{PACKAGE}/setup.py: no pyproject.toml beside it, which holds "
+            "the metadata (colcon build --symlink-install is not supported: build without it)"
+            ) in (result.stdout + result.stderr).splitlines()

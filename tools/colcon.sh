@@ -56,18 +56,30 @@ set +u  # colcon's setup scripts read unset variables
 # shellcheck disable=SC1091
 . "$ws/install/setup.sh"
 set -u
-[[ :$AMENT_PREFIX_PATH: == *":$prefix:"* ]] \
-    || fail "the workspace's setup.sh did not put $prefix on AMENT_PREFIX_PATH"
 cd "$ws"
 
-# What each script does, as its own code does it: the distribution's console script,
+# How ros2 run finds an executable (ros2pkg.api.get_executable_paths): the package's prefix
+# from the ament index on AMENT_PREFIX_PATH, then the executables in its lib/<package>/.
+# Then what each script does, as its own code does it: the distribution's console script,
 # loaded; each module must come from the install.
-"$bin/python" - "$prefix" <<'EOF' || fail "a console script does not load from $prefix"
+"$bin/python" - "$prefix" "$pkg" "exo ${nodes[*]}" <<'EOF' \
+    || fail "the installed package does not resolve to $prefix"
+import os
 import sys
 from importlib.metadata import distribution
 from pathlib import Path
 
-prefix = Path(sys.argv[1])
+from ament_index_python.packages import get_package_prefix
+
+prefix, package, scripts = Path(sys.argv[1]), sys.argv[2], sorted(sys.argv[3].split())
+found = Path(get_package_prefix(package))
+if found != prefix:
+    sys.exit(f"the ament index gives {found} for {package}, not {prefix}")
+executables = sorted(p.name for p in (found / "lib" / package).iterdir() if os.access(p, os.X_OK))
+if executables != scripts:
+    sys.exit(f"{found}/lib/{package}/ holds the executables {executables}, not {scripts}")
+print(f"make colcon: ok: as ros2 run looks them up, the ament index gives {package} the prefix "
+      f"{found}, whose lib/{package}/ holds {' '.join(executables)}")
 dist = distribution("exo-adrc")
 where = Path(dist.locate_file(""))
 if not where.is_relative_to(prefix):

@@ -285,6 +285,12 @@ def test_forward_effort_listens_on_the_topic_it_is_given(graph):
     assert graph.spin_until(lambda: plant.sim.k == 1)
 
 
+def test_a_forward_effort_topic_that_is_no_topic_name_refuses_the_start_naming_it(graph):
+    with pytest.raises(StartRefused, match="forward_effort.topic"):
+        PlantNode(context=graph.context, parameter_overrides=[
+            Parameter("forward_effort.topic", value="effort commands")])
+
+
 def test_in_realtime_an_unstamped_effort_array_is_applied_on_arrival_under_the_watchdog(graph):
     """As a robot's JointGroupEffortController takes it: the newest wins; silence cuts it."""
     with _realtime_plant(graph, **FORWARD_EFFORT) as (plant, test):

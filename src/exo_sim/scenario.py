@@ -248,28 +248,35 @@ def load_scenario(name: str, overrides: dict[str, dict[str, object]] | None = No
             source = origin.get((node, "dt"), str(files[-1]))
             raise ScenarioError(f"{source}: {node}.dt: expected the plant's dt "
                                 f"({plant.dt!r}), got {resolved[node]['dt']!r}")
-    _check_across_nodes(resolved, origin, files[-1])
+    _check_across_nodes(resolved, origin, files)
     return Scenario(name, tuple(files), resolved, plant, trajectory, controller,
                     resolved["exo_metrics"],
                     {node: dict(params) for node, params in (overrides or {}).items()})
 
 
-def _check_across_nodes(resolved: dict, origin: dict, last: Path) -> None:
+def _check_across_nodes(resolved: dict, origin: dict, files: list[Path]) -> None:
     """Values each valid alone that do not work together."""
     def where(node, key):
-        return origin.get((node, key), str(last))
+        return origin.get((node, key), str(files[-1]))
+
+    layers = {str(path): i for i, path in enumerate(files)}  # the command line comes last
+
+    def layer(node, key):
+        return layers.get(where(node, key), len(files))
 
     plant, trajectory = resolved["exo_plant"], resolved["exo_trajectory"]
-    controller = resolved["exo_controller"]
     # else the plant listens where no torque comes (the topic matters in forward_effort only)
     keys = ["command_interface"]
     if plant["command_interface"] == "forward_effort":
         keys.append("forward_effort.topic")
     for key in keys:
-        if controller[key] != plant[key]:
+        if resolved["exo_controller"][key] != plant[key]:
+            # the value given last broke the pair: it is the one named
+            other, named = sorted(("exo_controller", "exo_plant"), key=lambda n: layer(n, key))
             raise ScenarioError(
-                f"{where('exo_controller', key)}: exo_controller.{key}: expected the plant's "
-                f"{key} ({plant[key]!r}; set both, or in /**), got {controller[key]!r}")
+                f"{where(named, key)}: {named}.{key}: expected {other}'s {key} "
+                f"({resolved[other][key]!r}; set both, or in /**), "
+                f"got {resolved[named][key]!r}")
     if trajectory["lookahead"] <= plant["clock_period"]:
         raise ScenarioError(
             f"{where('exo_trajectory', 'lookahead')}: exo_trajectory.lookahead: expected more "

@@ -191,19 +191,20 @@ def test_forward_effort_set_in_the_wildcard_section_reaches_the_controller_and_t
 
 @pytest.mark.parametrize("text, key", [
     ("exo_plant:\n  ros__parameters: {command_interface: forward_effort}\n",
-     "exo_controller.command_interface"),
-    ("/**:\n  ros__parameters: {command_interface: forward_effort}\nexo_plant:\n"
+     "exo_plant.command_interface: expected exo_controller's command_interface "
+     "('joint_command'; set both, or in /**), got 'forward_effort'"),
+    ("/**:\n  ros__parameters: {command_interface: forward_effort}\nexo_controller:\n"
      "  ros__parameters:\n    forward_effort: {topic: /other/commands}\n",
-     "exo_controller.forward_effort.topic"),
+     "exo_controller.forward_effort.topic: expected exo_plant's forward_effort.topic "
+     "('/effort_controller/commands'; set both, or in /**), got '/other/commands'"),
 ])
-def test_a_command_interface_the_plant_does_not_share_is_refused_naming_file_and_key(
+def test_a_command_interface_the_two_nodes_do_not_share_is_refused_naming_file_and_key(
         tmp_path, text, key):
+    """The value given last (here the user's file, not the defaults) is the one named."""
     path = _params_file(tmp_path, text)
     with pytest.raises(ScenarioError) as refused:
         load_scenario("paper_nominal", params_files=(path,))
-    message = str(refused.value)
-    assert key in message and "\n" not in message
-    assert message.startswith(str(config_dir() / DEFAULTS_FILE))  # the controller's value
+    assert str(refused.value) == f"{path}: {key}"
 
 
 def test_the_topic_is_the_plants_concern_only_in_forward_effort(tmp_path):

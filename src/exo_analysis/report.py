@@ -13,7 +13,7 @@ import numpy as np
 from exo_common.stamps import JOINTS
 from exo_trajectory.profiles import CgaPaper
 
-from . import plots, stability
+from . import motion, plots, stability
 from .paper import (
     LAW_NAMES,
     LAWS,
@@ -262,8 +262,8 @@ PAPER_FIGURES = (  # (number, joint, tracking or error, scenario) of the paper's
 
 
 def figures(series, out: Path) -> dict[str, Path]:
-    """The paper's Figs. 4-11 (the reproduction's runs), the disturbances' effect, torques
-    and disturbance estimates."""
+    """The paper's Figs. 4-11 (the reproduction's runs), the disturbances' effect, torques,
+    disturbance estimates, the stride and the leg's motion in the nominal runs."""
     fig_dir = out / "figures"
     scenarios = [s for group in RUN_SETS for s in group.scenarios]
     pair = {s: [series[(s, law)] for law in LAWS] for s in scenarios}
@@ -304,6 +304,12 @@ def figures(series, out: Path) -> dict[str, Path]:
         made[f"stride error, {name}"] = plots.tracking_error(
             pair[STRIDE.nominal], joint, fig_dir / f"stride_{name}_error.png",
             f"{name.capitalize()} tracking error on the physiological stride")
+    for scenario in (group.nominal for group in RUN_SETS):
+        for run in pair[scenario]:
+            law = LAW_NAMES[run.controller]
+            made[f"the leg's motion, {scenario}, {law}"] = motion.series_strip(
+                run, fig_dir / f"motion_{scenario}_{run.controller}.png",
+                f"The leg's motion, {scenario}, {law}")
     return made
 
 

@@ -171,7 +171,10 @@ def _parser() -> argparse.ArgumentParser:
 
     plot = commands.add_parser("plot", help="draw the figures of a recorded bag",
                                description="Tracking, error, torque and (when recorded) "
-                                           "disturbance-estimate figures of one bag.")
+                                           "disturbance-estimate figures of one bag, a "
+                                           "stick-figure strip of the leg (a pose every "
+                                           "0.25 s, the reference ghosted) and an "
+                                           "animated GIF of the run.")
     plot.add_argument("bag", type=Path, metavar="BAG", help="bag directory")
     plot.add_argument("--out", type=Path, metavar="DIR",
                       help="output directory (default: BAG_figures beside the bag, so the "
@@ -461,13 +464,13 @@ def _compare(args) -> int:
 
 
 def _plot(args) -> int:
-    from exo_analysis import plots
+    from exo_analysis import motion, plots
     from exo_analysis.series import read_series
 
     series = read_series(args.bag)
     bag = args.bag.resolve()
     out = args.out or bag.parent / f"{bag.name}_figures"
-    for path in plots.run_figures(series, out):
+    for path in (*plots.run_figures(series, out), *motion.run_pictures(series, out)):
         print(f"wrote {path}")
     return 0
 

@@ -33,8 +33,8 @@ def _reference(samples: int):
     return TYPESTORE.serialize_cdr(msg, "trajectory_msgs/msg/JointTrajectory")
 
 
-def _write_bag(path, custom=None, reference=None):
-    """A bag as exo run --bag writes it: states, commands and the reference of SAMPLES
+def _write_bag(path, custom=None, reference=None, samples=SAMPLES):
+    """A bag as exo run --bag writes it: states, commands and the reference of ``samples``
     samples, and the custom data (``custom`` replaces entries)."""
     data = {"exo.dt": "0.001", "exo.scenario": "paper_nominal", "exo.controller": "pd_adrc",
             "exo.mode": "lockstep", "exo.parameters": json.dumps({"exo_plant": {}})}
@@ -50,8 +50,8 @@ def _write_bag(path, custom=None, reference=None):
         references = writer.add_connection("/exo/reference",
                                            "trajectory_msgs/msg/JointTrajectory",
                                            typestore=TYPESTORE)
-        writer.write(references, 0, reference if reference is not None else _reference(SAMPLES))
-        for k in range(SAMPLES):
+        writer.write(references, 0, reference if reference is not None else _reference(samples))
+        for k in range(samples):
             writer.write(states, k * DT_NS, bytes(encoder.encode(
                 0, k * DT_NS, (0.1 * k + 0.01, -0.1 * k), (0.0, 0.0), (1.0, 2.0))))
             writer.write(commands, k * DT_NS, bytes(encoder.encode(

@@ -8,6 +8,7 @@ import sys
 import numpy as np
 import pytest
 from matplotlib.image import imread
+from PIL import Image
 
 from exo_analysis import paper, stability
 from exo_analysis import report as report_md
@@ -222,9 +223,12 @@ def test_exo_plot_draws_the_figures_of_one_bag_beside_it(report):
     figures = bag.parent / f"{bag.name}_figures"
     names = sorted(p.name for p in figures.glob("*.png"))
     assert names == sorted(["hip_tracking.png", "hip_error.png", "knee_tracking.png",
-                            "knee_error.png", "torques.png", "disturbance_estimate.png"])
+                            "knee_error.png", "torques.png", "disturbance_estimate.png",
+                            "motion_strip.png"])
     for figure in figures.glob("*.png"):
         _assert_a_valid_png(figure)
+    with Image.open(figures / "motion.gif") as gif:
+        assert gif.n_frames == 63  # a frame every 40 ms of the 2.5 s run
 
 
 @pytest.mark.parametrize("args, named", [(("--from-bags", "--duration", "3"), "--from-bags"),

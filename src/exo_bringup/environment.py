@@ -1,5 +1,5 @@
-"""The environment of every process of a run: the domain, localhost-only discovery and the
-Fast DDS settings, set for this process while a block lasts."""
+"""The environment of every process of a run: the domain, the host-only Fast DDS profile
+(fastdds.xml) and its settings, set for this process while a block lasts."""
 from __future__ import annotations
 
 import contextlib
@@ -10,15 +10,19 @@ from exo_common.data import package_file
 FASTDDS_PROFILE = package_file("exo_bringup", "fastdds.xml")
 
 
-def ros_environment(domain_id: int) -> dict[str, str]:
-    """The ROS 2 variables of every process of a run (and of ``exo bench``'s ping-pong)."""
+def ros_environment(domain_id: int, profile=None) -> dict[str, str]:
+    """The ROS 2 variables of every process of a run (and of ``exo bench``'s ping-pong),
+    with the Fast DDS ``profile`` (default: the shipped host-only FASTDDS_PROFILE)."""
     return {"ROS_DOMAIN_ID": str(domain_id),
-            "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST",
+            # the profile's host-only transports decide (fastdds.xml): LOCALHOST would
+            # make rmw_fastrtps add a UDP transport on every interface
+            "ROS_AUTOMATIC_DISCOVERY_RANGE": "SYSTEM_DEFAULT",
+            "ROS_STATIC_PEERS": "",  # any peer named there would be on another host
             "RMW_IMPLEMENTATION": "rmw_fastrtps_cpp",
             # publish() writes in the calling thread: no hand-off to a sender thread on
             # the 1 kHz path (ASYNCHRONOUS halves the lockstep rate)
             "RMW_FASTRTPS_PUBLICATION_MODE": "SYNCHRONOUS",
-            "FASTRTPS_DEFAULT_PROFILES_FILE": str(FASTDDS_PROFILE)}
+            "FASTRTPS_DEFAULT_PROFILES_FILE": str(profile or FASTDDS_PROFILE)}
 
 
 @contextlib.contextmanager

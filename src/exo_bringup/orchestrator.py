@@ -1,13 +1,14 @@
 """``exo run``: start the four nodes as processes, run a scenario, collect the results.
 
-1. Lease a ROS_DOMAIN_ID (the environment's, else a free one) and use
-   localhost-only discovery, so parallel runs never mix.
+1. Lease a ROS_DOMAIN_ID (the environment's, else a free one), so parallel runs never
+   mix, and give every process the host-only Fast DDS profile (fastdds.xml).
 2. Start exo_plant, exo_trajectory, exo_controller and exo_metrics, each with
    ``--ros-args --params-file`` for the scenario's files (the defaults, the
    scenario's, then the user's ``--params-file`` ones) and one generated file
    of this run's settings (mode, duration, controller, use_sim_time).
 3. Publish the scenario's leg on /robot_description (latched; exo_sim.robot). Wait until
-   every publisher/subscriber pair of the graph is there, then call ``/exo_plant/start``.
+   every publisher/subscriber pair of the graph is there, check that every process
+   listens on this host only (network.py), then call ``/exo_plant/start``.
 4. While it runs: progress on stderr, ``--switch T=C`` through the standard
    SetParameters service of exo_controller once the plant's /clock reaches T,
    the bag (``--bag``) fed from raw subscriptions.
@@ -100,6 +101,9 @@ class RunRequest:
     # normal scheduling; None: in realtime mode DEFAULT_RT_PRIORITY where it is permitted,
     # else (and in lockstep) 0
     realtime_priority: int | None = None
+    # a Fast DDS profile in place of the shipped host-only one (fastdds.xml); the run is
+    # refused when it makes a process listen beyond this host (network.py)
+    fastdds_profile: Path | None = None
 
 
 def run_parameters(request: RunRequest, duration: float) -> dict:
@@ -193,7 +197,7 @@ class _GraphRun:
             run_file = out / "run_parameters.yaml"
             run_file.write_text(yaml.safe_dump(_run_parameters(request, self.duration),
                                                sort_keys=False))
-            ros_env = ros_environment(self.lease.domain_id)
+            ros_env = ros_environment(self.lease.domain_id, request.fastdds_profile)
             env = dict(os.environ, PYTHONUNBUFFERED="1", **ros_env,
                        **{PARENT_PID_ENV: str(os.getpid())})
             env.pop(RT_PRIORITY_ENV, None)  # only the critical path gets it, from this run
@@ -207,7 +211,7 @@ class _GraphRun:
                 self.children.append(NodeProcess(name, module, [*scenario.files, run_file],
                                             child_env, out / "logs"))
             self.context = Context()
-            # This process joins the same domain, localhost only, with the same Fast DDS
+            # This process joins the same domain, host only, with the same Fast DDS
             # profile: the variables are set while the run lasts (Fast DDS reads them when
             # it creates this process's participant) and restored by close().
             self._environment.enter_context(environment(ros_env))
@@ -335,6 +339,7 @@ class _GraphRun:
         self.plant_parameters = AsyncParameterClient(node, "exo_plant")
 
         self._wait_connected()
+        network = self._check_network()
         connected = time.perf_counter()
         self._start()
         self.started = True
@@ -372,6 +377,7 @@ class _GraphRun:
             "ros_domain_id": self.lease.domain_id,
             "bag": str(request.bag) if request.bag is not None else None,
             "reference_limit_violations": [v.describe() for v in violations],
+            "network": network,
         }
 
     def bag_summary(self) -> dict:
@@ -386,6 +392,18 @@ class _GraphRun:
                 "bag_samples": recorder.samples,
                 "bag_unstamped_messages": {t: n for t, n in recorder.unstamped.items() if n},
                 "bag_complete": recorder.complete(self.samples)}
+
+    def _check_network(self) -> dict:
+        """Where every process of the run listens (this one, with the recorder, included),
+        refused with ExposedRun when beyond this host (network.py)."""
+        from .environment import FASTDDS_PROFILE
+        from .network import check_host_only, endpoints
+
+        processes = {child.name: child.process.pid for child in self.children}
+        processes["exo_orchestrator"] = os.getpid()
+        found = endpoints(processes)
+        summary = check_host_only(found, self.request.fastdds_profile or FASTDDS_PROFILE)
+        return {"summary": summary, "endpoints": [str(e) for e in found]}
 
     def _on_clock(self, msg) -> None:
         self.clock_ns = msg.clock.sec * 1_000_000_000 + msg.clock.nanosec

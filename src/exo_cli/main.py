@@ -101,6 +101,10 @@ def _parser() -> argparse.ArgumentParser:
                           "(1-99; needs root, CAP_SYS_NICE or RLIMIT_RTPRIO), 0 for normal "
                           "scheduling "
                           "(default: 50 in realtime mode where permitted, else 0)")
+    run.add_argument("--fastdds-profile", type=Path, metavar="FILE",
+                     help="a Fast DDS XML profile for every process of the run, in place of "
+                          "the shipped host-only one; the run is refused (exit 2) when it "
+                          "makes a process listen beyond this host (docs/safety.md)")
     run.add_argument("--out", type=Path, metavar="DIR",
                      help="output directory (default: results/run/SCENARIO_CONTROLLER_MODE)")
 
@@ -273,8 +277,10 @@ def _run(args) -> int:
     if args.bag is not None and args.bag.exists():
         raise UsageError(f"--bag {args.bag}: already exists; choose a new directory")
     out = output_folder(args.out or Path("results") / "run" / f"{scenario.name}_{law}_{args.mode}")
+    if args.fastdds_profile is not None and not args.fastdds_profile.is_file():
+        raise UsageError(f"--fastdds-profile {args.fastdds_profile}: no such file")
     request = RunRequest(scenario, law, args.mode, None, tuple(args.switch), args.bag, out,
-                         args.rt_priority)
+                         args.rt_priority, fastdds_profile=args.fastdds_profile)
     tty = sys.stderr.isatty()
     reported = [0.0]
 
@@ -297,6 +303,7 @@ def _run(args) -> int:
           f"{document['samples']} samples  (start-up {timing['startup_s']:.2f} s, "
           f"{timing['real_time_factor']:.2f}x real time, ROS_DOMAIN_ID "
           f"{document['ros_domain_id']})")
+    print(document["network"]["summary"])
     _print_events(document)
     if args.mode == "realtime":
         latency, gap = timing["latency_ms"], timing["tick_gap_ms"]

@@ -1,7 +1,15 @@
+import os
+
 import pytest
 from hypothesis import settings
 
+from exo_bringup.environment import FASTDDS_PROFILE
 from exo_plant.model import ExoskeletonModel, PlantParams
+
+# Fast DDS reads its XML profile once per process, at the first participant: this process
+# runs graphs in-process (their orchestrator checks its own sockets, network.py), so every
+# participant it makes gets a run's host-only profile, whichever test makes the first one.
+os.environ["FASTRTPS_DEFAULT_PROFILES_FILE"] = str(FASTDDS_PROFILE)
 
 # Property tests: the same examples on every run (a result, and a mutation score, that can
 # be reproduced), and no per-example deadline (tests never assert wall-clock speed).

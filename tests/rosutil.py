@@ -18,7 +18,7 @@ from exo_common.ros import REPORT_QOS, STATE_QOS
 
 class Graph:
     """Nodes in one private context, spun together, on a domain leased as exo run
-    leases one (no run or other test shares it) with the same localhost-only settings."""
+    leases one (no run or other test shares it) with the same host-only settings."""
 
     def __init__(self):
         self.lease = lease_domain({})

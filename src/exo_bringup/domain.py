@@ -2,7 +2,8 @@
 
 Each run holds an exclusive lock file for its domain while it lives, so two
 ``exo run`` on one host never share a domain. The range avoids the low IDs most
-ROS 2 users work in; with localhost-only discovery nothing off the host joins.
+ROS 2 users work in. The lease keeps runs apart; it is no security boundary: the
+host-only transports (fastdds.xml, docs/safety.md) keep other hosts out.
 """
 from __future__ import annotations
 

@@ -11,7 +11,8 @@
    listens on this host only (network.py), then call ``/exo_plant/start``.
 4. While it runs: progress on stderr, ``--switch T=C`` through the standard
    SetParameters service of exo_controller once the plant's /clock reaches T,
-   the bag (``--bag``) fed from raw subscriptions.
+   the bag (``--bag``) fed from raw subscriptions, and with ``--foxglove`` the Foxglove
+   server (exo_bringup.live_view) fed from raw subscriptions of its own.
 5. When exo_metrics has every sample, fetch the indices (``/exo_metrics/indices``)
    and the plant's timing (``/exo_plant/timing``), stop every child (SIGINT, then
    SIGTERM, then SIGKILL), the plant last, and return the metrics.json document.
@@ -101,6 +102,9 @@ class RunRequest:
     # normal scheduling; None: in realtime mode DEFAULT_RT_PRIORITY where it is permitted,
     # else (and in lockstep) 0
     realtime_priority: int | None = None
+    # serve the run live to Foxglove on this port (0: any free one), bound to foxglove_host
+    foxglove_port: int | None = None
+    foxglove_host: str = "127.0.0.1"
     # a Fast DDS profile in place of the shipped host-only one (fastdds.xml); the run is
     # refused when it makes a process listen beyond this host (network.py)
     fastdds_profile: Path | None = None
@@ -132,7 +136,9 @@ def _run_parameters(request: RunRequest, duration: float) -> dict:
         "exo_trajectory": {"duration": duration, "use_sim_time": False},
         # a bag is the whole record of a run: it includes the observer's state
         "exo_controller": {"controller_type": request.controller,
-                           "publish_observer": request.bag is not None,
+                           # a live view shows the observer's state as a bag records it
+                           "publish_observer": (request.bag is not None
+                                                or request.foxglove_port is not None),
                            "use_sim_time": False},
         "exo_metrics": {"use_sim_time": False},
     }
@@ -186,12 +192,16 @@ class _GraphRun:
         self.failed: str | None = None  # the child whose exit ended the run
         self.recorder = None
         self.closed_recorder = None
+        self.live = None  # the Foxglove server (--foxglove) and what feeds it
+        self.feed = None
         self.node = None
         self.executor = None
         self.context = None
         self._environment = contextlib.ExitStack()
         self.lease = lease_domain()
         try:
+            if request.foxglove_port is not None:
+                self.live = _live_view(request, self.dt_ns)  # a port in use: before any node
             out = request.out
             (out / "logs").mkdir(parents=True, exist_ok=True)
             run_file = out / "run_parameters.yaml"
@@ -243,6 +253,8 @@ class _GraphRun:
                 self.closed_recorder, self.recorder = self.recorder, None
         finally:
             stop_processes(self.children)
+            if self.live is not None:
+                self.live.close()
             if self.executor is not None:
                 self.executor.shutdown()
             if self.node is not None:
@@ -278,6 +290,8 @@ class _GraphRun:
         self.executor.spin_once(timeout_sec=timeout)
         if self.recorder is not None:
             self.recorder.drain()
+        if self.feed is not None:
+            self.feed.drain()
         self.stop.check()  # here nothing is half done: every message taken is in the bag
         self.check_children()
 
@@ -337,8 +351,15 @@ class _GraphRun:
         self.status_client = node.create_client(Trigger, "/exo_controller/status")
         self.controller_parameters = AsyncParameterClient(node, "exo_controller")
         self.plant_parameters = AsyncParameterClient(node, "exo_plant")
+        if self.live is not None:
+            from .live_view_ros import LiveViewFeed
+
+            self.feed = LiveViewFeed(self.live, rclpy.create_node("exo_live_view",
+                                                                  context=self.context),
+                                     self.controller_parameters, self.executor)
 
         self._wait_connected()
+        connected_unix = time.time()  # a client's clock: the live view's first-frame figure
         network = self._check_network()
         connected = time.perf_counter()
         self._start()
@@ -378,6 +399,9 @@ class _GraphRun:
             "bag": str(request.bag) if request.bag is not None else None,
             "reference_limit_violations": [v.describe() for v in violations],
             "network": network,
+            "foxglove": (dict(self.feed.summary(), host=request.foxglove_host,
+                              graph_connected_unix=connected_unix)
+                         if self.feed is not None else None),
         }
 
     def bag_summary(self) -> dict:
@@ -567,6 +591,17 @@ class _GraphRun:
                 for entry in accepted:
                     entry.update(time=report["time"], torque_step=report["torque_step"])
         return finished or time.perf_counter(), summary, [e for g in groups for e in g]
+
+
+def _live_view(request: RunRequest, dt_ns: int):
+    """The Foxglove server of ``request``'s run, serving its leg."""
+    from exo_sim.robot import scenario_robot_description
+
+    from .live_view import LiveView
+
+    model = request.scenario.plant.model.params
+    return LiveView(request.foxglove_host, request.foxglove_port,
+                    scenario_robot_description(request.scenario), model.L1, model.L2, dt_ns)
 
 
 def run_graph(request: RunRequest, progress=None) -> dict:

@@ -1,0 +1,353 @@
+"""``exo run --foxglove``: the run served live to Foxglove through the Foxglove SDK's
+WebSocket server (protocol subprotocol ``foxglove.sdk.v1``).
+
+No rclpy here: the orchestrator's loop hands this every message it takes from its raw
+subscriptions (:meth:`LiveView.deliver`, the CDR bytes as the graph carries them), and
+the channels log those bytes unchanged (message encoding ``cdr``, schema encoding
+``ros2msg``, the definitions rosbags generates). From each /joint_states sample it
+derives, while a client subscribes to them, /tf (the leg's frames, exo_plant.kinematics)
+and /exo/live/reference and /exo/live/error (sensor_msgs/JointState: the reference at
+that sample, and the tracking error yd - y with its rate, for plots against the
+measured position). /robot_description (the URDF) is logged again whenever a client
+subscribes to it, so a late client still gets it.
+
+Every message is logged at its sample time (a per-sample topic's own stamp, any other
+at the latest sample time seen) and the server broadcasts that time (the ``time``
+capability): the client's timeline is the run's sample time, in which the /tf stamps
+are, in lockstep and in realtime alike.
+
+Parameters: exo_controller's ROS parameters appear to the client as
+``exo_controller.<name>`` (``exo_controller.controller_type``,
+``exo_controller.pd.kp``, ...). The SDK calls the listener on its own threads and
+sends nothing else to that client until it returns, so a get is answered from the
+values the orchestrator's loop keeps (refreshed every second, and pushed to the
+clients that subscribe to parameters when they change, a ``--switch`` included), and
+a set is queued (:class:`ParameterRequest`) for the loop to make through the ROS
+parameter services (exo_bringup.live_view_ros), where the controller's own validation
+applies; the SDK thread waits at most PARAMETER_TIMEOUT_S for it. A refused value goes
+back with its reason as a status message (level error), and the reply holds the
+parameter's current value.
+"""
+from __future__ import annotations
+
+import math
+import queue
+import threading
+from dataclasses import dataclass, field
+
+import foxglove
+from foxglove.websocket import Capability
+
+from exo_common.cdr import CdrError, JointStateEncoder, decode_joint_state, encode_tf_message
+from exo_common.errors import UsageError
+from exo_common.stamps import JOINTS
+from exo_plant.kinematics import frame_transforms
+from exo_trajectory.buffer import MalformedReference, ReferenceBuffer, reference_samples_from_cdr
+
+DEFAULT_PORT = 8765
+DEFAULT_HOST = "127.0.0.1"
+NODE = "exo_controller"
+PREFIX = NODE + "."  # a controller parameter's name as the client sees it
+PARAMETER_TIMEOUT_S = 2.0  # an SDK thread waits this long for the loop's answer
+
+# (topic, type) taken from the graph and logged as they are
+GRAPH_TOPICS = (
+    ("/joint_states", "sensor_msgs/msg/JointState"),
+    ("/joint_command", "sensor_msgs/msg/JointState"),
+    ("/exo/reference", "trajectory_msgs/msg/JointTrajectory"),
+    ("/exo/metrics", "diagnostic_msgs/msg/DiagnosticArray"),
+    ("/exo/eso", "sensor_msgs/msg/JointState"),
+    ("/diagnostics", "diagnostic_msgs/msg/DiagnosticArray"),
+    ("/clock", "rosgraph_msgs/msg/Clock"),
+)
+# (topic, type) this module makes
+DERIVED_TOPICS = (
+    ("/robot_description", "std_msgs/msg/String"),
+    ("/tf", "tf2_msgs/msg/TFMessage"),
+    ("/exo/live/reference", "sensor_msgs/msg/JointState"),
+    ("/exo/live/error", "sensor_msgs/msg/JointState"),
+)
+SERVED_TOPICS = tuple(topic for topic, _ in GRAPH_TOPICS + DERIVED_TOPICS)
+_STAMPED = {"/joint_states", "/joint_command", "/exo/eso"}  # one message per sample
+
+
+def schema(type_name: str) -> foxglove.Schema:
+    """The ROS 2 message definition of ``type_name`` (with its dependencies, as rosbag2
+    and the ROS 2 bridge give them)."""
+    from rosbags.typesys import Stores, get_typestore
+
+    text, _digest = get_typestore(Stores.ROS2_JAZZY).generate_msgdef(type_name, ros_version=2)
+    return foxglove.Schema(name=type_name, encoding="ros2msg", data=text.encode())
+
+
+def string_cdr(text: str) -> bytes:
+    """std_msgs/msg/String CDR bytes (what a publisher of ``text`` sends)."""
+    data = text.encode()
+    return b"\x00\x01\x00\x00" + (len(data) + 1).to_bytes(4, "little") + data + b"\x00"
+
+
+def _stamp_ns(data: bytes) -> int | None:
+    """The leading builtin_interfaces/Time of little-endian CDR bytes, or None."""
+    if len(data) < 12 or data[1] != 1:
+        return None
+    sec = int.from_bytes(data[4:8], "little", signed=True)
+    nanosec = int.from_bytes(data[8:12], "little")
+    if sec < 0 or nanosec >= 1_000_000_000:
+        return None
+    return sec * 1_000_000_000 + nanosec
+
+
+# -- parameters: ROS values <-> the client's --------------------------------------------
+# rcl_interfaces/msg/ParameterType codes
+BOOL, INTEGER, DOUBLE, STRING = 1, 2, 3, 4
+BOOL_ARRAY, INTEGER_ARRAY, DOUBLE_ARRAY, STRING_ARRAY = 6, 7, 8, 9
+_TYPE_NAMES = {BOOL: "a bool", INTEGER: "an integer", DOUBLE: "a float", STRING: "a string",
+               BOOL_ARRAY: "a list of bools", INTEGER_ARRAY: "a list of integers",
+               DOUBLE_ARRAY: "a list of floats", STRING_ARRAY: "a list of strings"}
+
+
+class ParameterRefused(UsageError):
+    """A value the client sent that cannot be a value of the parameter's ROS type."""
+
+
+def to_client(name: str, ros_type: int, value) -> foxglove.Parameter:
+    """The client's parameter ``exo_controller.<name>`` for a ROS value of ``ros_type``
+    (doubles keep their type when whole: 600.0 stays a float)."""
+    if ros_type == DOUBLE:
+        return foxglove.Parameter(PREFIX + name, value=float(value),
+                                  type=foxglove.ParameterType.Float64)
+    if ros_type == DOUBLE_ARRAY:
+        return foxglove.Parameter(PREFIX + name, value=[float(v) for v in value],
+                                  type=foxglove.ParameterType.Float64Array)
+    if ros_type in (BOOL_ARRAY, INTEGER_ARRAY, STRING_ARRAY):
+        return foxglove.Parameter(PREFIX + name, value=list(value))
+    return foxglove.Parameter(PREFIX + name, value=value)
+
+
+def _number(value) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool)
+
+
+def from_client(ros_type: int, value):
+    """The Python value for a ROS parameter of ``ros_type`` from the client's ``value``;
+    ParameterRefused naming the expected type when it cannot be one (ranges are the
+    node's to check)."""
+    ok = {BOOL: lambda v: isinstance(v, bool),
+          INTEGER: lambda v: isinstance(v, int) and not isinstance(v, bool),
+          DOUBLE: lambda v: _number(v) and math.isfinite(v),
+          STRING: lambda v: isinstance(v, str)}
+    if ros_type in ok:
+        if ok[ros_type](value):
+            return float(value) if ros_type == DOUBLE else value
+    elif ros_type in (BOOL_ARRAY, INTEGER_ARRAY, DOUBLE_ARRAY, STRING_ARRAY):
+        element = {BOOL_ARRAY: BOOL, INTEGER_ARRAY: INTEGER, DOUBLE_ARRAY: DOUBLE,
+                   STRING_ARRAY: STRING}[ros_type]
+        if isinstance(value, list) and all(ok[element](v) for v in value):
+            return [float(v) for v in value] if ros_type == DOUBLE_ARRAY else list(value)
+    raise ParameterRefused(f"expected {_TYPE_NAMES.get(ros_type, 'a supported type')}, got "
+                           f"{value!r}")
+
+
+@dataclass
+class ParameterRequest:
+    """A client's set, waiting for the loop's answer: ``names`` are ROS names (no
+    prefix), ``values`` the client's values."""
+
+    names: list[str]
+    values: list
+    done: threading.Event = field(default_factory=threading.Event)
+
+
+class _Listener:
+    """The SDK's callbacks (on its threads): requests go to the loop through a queue."""
+
+    def __init__(self, view: LiveView):
+        self.view = view
+
+    def on_subscribe(self, _client, channel) -> None:
+        if channel.topic == "/robot_description":
+            self.view.description_wanted.set()
+
+    def on_unsubscribe(self, _client, _channel) -> None:
+        pass  # the SDK stops sending; nothing of ours to undo
+
+    def on_parameters_subscribe(self, _names) -> None:
+        pass  # replies and status messages go to every client anyway
+
+    def on_parameters_unsubscribe(self, _names) -> None:
+        pass
+
+    def on_get_parameters(self, _client, names, request_id=None):
+        return self.view.current(names)
+
+    def on_set_parameters(self, _client, parameters, request_id=None):
+        names = [p.name.removeprefix(PREFIX) for p in parameters]
+        self.view.ask(ParameterRequest(names, [p.get_value() for p in parameters]))
+        return self.view.current([p.name for p in parameters])
+
+
+class LiveView:
+    """The Foxglove server of one run and its channels; fed from the orchestrator's loop.
+
+    ``robot_description``: the URDF; ``L1``, ``L2``: the leg's link lengths (m) for /tf;
+    ``dt_ns``: the sample period."""
+
+    def __init__(self, host: str, port: int, robot_description: str, L1: float, L2: float,
+                 dt_ns: int):
+        self.context = foxglove.Context()
+        self.description_wanted = threading.Event()
+        self.requests: queue.Queue[ParameterRequest] = queue.Queue()
+        # the controller's parameters by the client's names, replaced whole by the loop
+        self.parameters: dict[str, foxglove.Parameter] = {}
+        self.parameters_known = threading.Event()
+        self._closed = False
+        self.L1, self.L2, self.dt_ns = L1, L2, dt_ns
+        self.channels = {topic: foxglove.Channel(topic, message_encoding="cdr",
+                                                 schema=schema(type_name),
+                                                 context=self.context)
+                         for topic, type_name in GRAPH_TOPICS + DERIVED_TOPICS}
+        self._description = string_cdr(robot_description)
+        self._reference = ReferenceBuffer()
+        self._joint_state = JointStateEncoder(JOINTS)
+        self.time_ns = 0  # the latest sample time seen
+        self._broadcast_ns = -1
+        self.logged = dict.fromkeys(self.channels, 0)
+        self.malformed = 0  # /joint_states or /exo/reference bytes nothing was derived from
+        try:
+            self.server = foxglove.start_server(
+                name="exo-adrc", host=host, port=port, context=self.context,
+                capabilities=[Capability.Parameters, Capability.Time],
+                supported_encodings=["cdr"], server_listener=_Listener(self))
+        except RuntimeError as err:
+            if "in use" in str(err):
+                raise UsageError(f"--foxglove {port}: port {port} on {host} is in use") \
+                    from None
+            raise
+        self._log("/robot_description", self._description)
+
+    @property
+    def port(self) -> int:
+        return self.server.port
+
+    # -- the loop's side -----------------------------------------------------------
+    def deliver(self, topic: str, data: bytes) -> None:
+        """One message taken from the graph: logged, and what derives from it."""
+        stamp = _stamp_ns(data) if topic in _STAMPED or topic == "/clock" else None
+        if stamp is not None and stamp > self.time_ns:
+            self.time_ns = stamp
+        self._log(topic, data, stamp if topic in _STAMPED else None)
+        if topic == "/joint_states" and stamp is not None:
+            index = (stamp + self.dt_ns // 2) // self.dt_ns
+            self._reference.discard_before(index)  # past samples are never shown again
+            self._derive(data, index)
+        elif topic == "/exo/reference":
+            try:
+                self._reference.add(*reference_samples_from_cdr(data, self.dt_ns))
+            except MalformedReference:
+                self.malformed += 1
+
+    def turn(self) -> None:
+        """Once per loop: the URDF to a client that has just subscribed, the time."""
+        if self.description_wanted.is_set():
+            self.description_wanted.clear()
+            self._log("/robot_description", self._description)
+        if self.time_ns != self._broadcast_ns:
+            self._broadcast_ns = self.time_ns
+            self.server.broadcast_time(self.time_ns)
+
+    def pending(self) -> list[ParameterRequest]:
+        """The parameter requests waiting for an answer."""
+        found = []
+        while True:
+            try:
+                found.append(self.requests.get_nowait())
+            except queue.Empty:
+                return found
+
+    def update_parameters(self, parameters: dict[str, foxglove.Parameter]) -> None:
+        """The controller's current parameters (the loop's refresh); those that changed
+        go to the clients that subscribe to them."""
+        old, self.parameters = self.parameters, dict(parameters)
+        self.parameters_known.set()
+        changed = [p for name, p in parameters.items()
+                   if name not in old or old[name].get_value() != p.get_value()]
+        if old and changed:
+            self.server.publish_parameter_values(changed)
+
+    def refuse(self, message: str) -> None:
+        """A refused parameter value's reason, to the clients (level error)."""
+        self.server.publish_status(message, foxglove.StatusLevel.Error)
+
+    def summary(self) -> dict:
+        """For metrics.json: where it served, the messages logged per topic."""
+        return {"port": self.port, "logged": dict(self.logged),
+                "malformed": self.malformed}
+
+    def close(self) -> None:
+        """Stop the server; a parameter request still waiting gets an empty answer."""
+        if self._closed:
+            return
+        self._closed = True
+        self.server.stop()
+        self.parameters_known.set()
+        for request in self.pending():
+            request.done.set()
+
+    # -- the SDK's side ------------------------------------------------------------
+    def current(self, names: list[str]) -> list[foxglove.Parameter]:
+        """The current values of the client's ``names`` (all, when empty); before the
+        controller has answered once, waits for it (no data flows before then)."""
+        self.parameters_known.wait(PARAMETER_TIMEOUT_S)
+        parameters = self.parameters
+        if not names:
+            return list(parameters.values())
+        return [parameters[name] for name in names if name in parameters]
+
+    def ask(self, request: ParameterRequest) -> None:
+        """Queue ``request`` for the loop and wait until it has been made (an SDK
+        thread); a request the controller has not answered in time is told as such."""
+        if self._closed:
+            return
+        self.requests.put(request)
+        if not request.done.wait(PARAMETER_TIMEOUT_S):
+            self.refuse(f"no answer from {NODE} within {PARAMETER_TIMEOUT_S:g} s to setting "
+                        f"{', '.join(PREFIX + name for name in request.names)}")
+
+    # -- inside ----------------------------------------------------------------------
+    def _log(self, topic: str, data: bytes, stamp: int | None = None) -> None:
+        self.channels[topic].log(data, log_time=self.time_ns if stamp is None else stamp)
+        self.logged[topic] += 1
+
+    def _derive(self, data: bytes, index: int) -> None:
+        channels = self.channels
+        tf = channels["/tf"].has_sinks()
+        tracking = (channels["/exo/live/reference"].has_sinks()
+                    or channels["/exo/live/error"].has_sinks())
+        if not (tf or tracking):
+            return
+        try:
+            sec, nanosec, _names, position, velocity, _effort = decode_joint_state(data)
+        except CdrError:
+            self.malformed += 1
+            return
+        if len(position) != 2:
+            self.malformed += 1
+            return
+        stamp = sec * 1_000_000_000 + nanosec
+        if tf:
+            self._log("/tf", encode_tf_message(
+                sec, nanosec, frame_transforms(self.L1, self.L2, position[0], position[1])),
+                stamp)
+        if not tracking:
+            return
+        reference = self._reference.get(index)
+        if reference is None:
+            return
+        hip, hip_rate, _, knee, knee_rate, _ = reference
+        encode = self._joint_state.encode
+        self._log("/exo/live/reference",
+                  encode(sec, nanosec, (hip, knee), (hip_rate, knee_rate)), stamp)
+        if len(velocity) == 2:
+            self._log("/exo/live/error", encode(
+                sec, nanosec, (hip - position[0], knee - position[1]),
+                (hip_rate - velocity[0], knee_rate - velocity[1])), stamp)

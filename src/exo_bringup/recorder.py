@@ -16,6 +16,7 @@ foot, exo_plant.kinematics), stamped with that sample.
 """
 from __future__ import annotations
 
+import math
 import struct
 from pathlib import Path
 
@@ -172,13 +173,13 @@ class BagRecorder:
                 effort_stamp_ns if topic == forward_effort_topic else stamp_ns))
 
     def _write_frames(self, stamp: int, data: bytes) -> None:
-        """/tf for the /joint_states sample ``data``; none for a malformed sample (the bag
-        has it on /joint_states, counted unstamped or not)."""
+        """/tf for the /joint_states sample ``data``; none for a malformed or non-finite
+        sample (anyone on the domain may publish one: the bag has it on /joint_states)."""
         try:
             sec, nanosec, _names, position, _velocity, _effort = decode_joint_state(data)
         except CdrError:
             return
-        if len(position) != 2:
+        if len(position) != 2 or not all(map(math.isfinite, position)):
             return
         transforms = frame_transforms(*self._leg_lengths, position[0], position[1])
         self.writer.write(self._tf, stamp, encode_tf_message(sec, nanosec, transforms))

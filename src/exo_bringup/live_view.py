@@ -1,5 +1,7 @@
 """``exo run --foxglove``: the run served live to Foxglove through the Foxglove SDK's
-WebSocket server (protocol subprotocol ``foxglove.sdk.v1``).
+WebSocket server (protocol subprotocol ``foxglove.sdk.v1``), on an ephemeral loopback
+port behind :class:`~exo_bringup.ws_guard.FrameGuard`, which holds the public address
+and disconnects and counts a client that sends what the protocol does not take.
 
 No rclpy here: the orchestrator's loop hands this every message it takes from its raw
 subscriptions (:meth:`LiveView.deliver`, the CDR bytes as the graph carries them), and
@@ -40,6 +42,8 @@ from foxglove.websocket import Capability
 
 from exo_common.cdr import CdrError, JointStateEncoder, decode_joint_state, encode_tf_message
 from exo_common.errors import UsageError
+
+from .ws_guard import FrameGuard
 from exo_common.stamps import JOINTS
 from exo_plant.kinematics import frame_transforms
 from exo_trajectory.buffer import MalformedReference, ReferenceBuffer, reference_samples_from_cdr
@@ -49,6 +53,10 @@ DEFAULT_HOST = "127.0.0.1"
 NODE = "exo_controller"
 PREFIX = NODE + "."  # a controller parameter's name as the client sees it
 PARAMETER_TIMEOUT_S = 2.0  # an SDK thread waits this long for the loop's answer
+# messages queued per client (the SDK drops the oldest beyond): 2 s of every topic, so a
+# client that falls behind for a moment loses nothing
+BACKLOG = 10_000
+STOP_TIMEOUT_S = 2.0
 
 # (topic, type) taken from the graph and logged as they are
 GRAPH_TOPICS = (
@@ -159,7 +167,8 @@ class ParameterRequest:
 
 
 class _Listener:
-    """The SDK's callbacks (on its threads): requests go to the loop through a queue."""
+    """The SDK's callbacks (on its threads): requests go to the loop through a queue, and
+    nothing here calls the server (that deadlocks the SDK)."""
 
     def __init__(self, view: LiveView):
         self.view = view
@@ -197,6 +206,7 @@ class LiveView:
         self.context = foxglove.Context()
         self.description_wanted = threading.Event()
         self.requests: queue.Queue[ParameterRequest] = queue.Queue()
+        self._statuses: queue.Queue[str] = queue.Queue()  # errors the SDK's threads found
         # the controller's parameters by the client's names, replaced whole by the loop
         self.parameters: dict[str, foxglove.Parameter] = {}
         self.parameters_known = threading.Event()
@@ -213,21 +223,22 @@ class LiveView:
         self._broadcast_ns = -1
         self.logged = dict.fromkeys(self.channels, 0)
         self.malformed = 0  # /joint_states or /exo/reference bytes nothing was derived from
+        self.server = foxglove.start_server(
+            name="exo-adrc", host="127.0.0.1", port=0, context=self.context,
+            capabilities=[Capability.Parameters, Capability.Time],
+            supported_encodings=["cdr"], server_listener=_Listener(self),
+            message_backlog_size=BACKLOG)
         try:
-            self.server = foxglove.start_server(
-                name="exo-adrc", host=host, port=port, context=self.context,
-                capabilities=[Capability.Parameters, Capability.Time],
-                supported_encodings=["cdr"], server_listener=_Listener(self))
-        except RuntimeError as err:
-            if "in use" in str(err):
-                raise UsageError(f"--foxglove {port}: port {port} on {host} is in use") \
-                    from None
+            self.guard = FrameGuard(host, port, self.server.port)
+        except BaseException:
+            self.server.stop()
             raise
         self._log("/robot_description", self._description)
 
     @property
     def port(self) -> int:
-        return self.server.port
+        """Where clients connect."""
+        return self.guard.port
 
     # -- the loop's side -----------------------------------------------------------
     def deliver(self, topic: str, data: bytes) -> None:
@@ -251,6 +262,8 @@ class LiveView:
         if self.description_wanted.is_set():
             self.description_wanted.clear()
             self._log("/robot_description", self._description)
+        while not self._statuses.empty():
+            self.refuse(self._statuses.get_nowait())
         if self.time_ns != self._broadcast_ns:
             self._broadcast_ns = self.time_ns
             self.server.broadcast_time(self.time_ns)
@@ -279,16 +292,23 @@ class LiveView:
         self.server.publish_status(message, foxglove.StatusLevel.Error)
 
     def summary(self) -> dict:
-        """For metrics.json: where it served, the messages logged per topic."""
+        """For metrics.json: where it served, the messages logged per topic, the clients
+        and those disconnected for what they sent, by reason."""
         return {"port": self.port, "logged": dict(self.logged),
-                "malformed": self.malformed}
+                "malformed": self.malformed, "clients": self.guard.clients,
+                "clients_disconnected": dict(self.guard.refused)}
 
     def close(self) -> None:
-        """Stop the server; a parameter request still waiting gets an empty answer."""
+        """Stop the server; a parameter request still waiting is let go."""
         if self._closed:
             return
         self._closed = True
-        self.server.stop()
+        self.guard.close()
+        # stop() waits for the SDK's tasks, which can wait for a client: never for long
+        stopping = threading.Thread(target=self.server.stop, name="foxglove-stop",
+                                    daemon=True)
+        stopping.start()
+        stopping.join(STOP_TIMEOUT_S)
         self.parameters_known.set()
         for request in self.pending():
             request.done.set()
@@ -310,8 +330,9 @@ class LiveView:
             return
         self.requests.put(request)
         if not request.done.wait(PARAMETER_TIMEOUT_S):
-            self.refuse(f"no answer from {NODE} within {PARAMETER_TIMEOUT_S:g} s to setting "
-                        f"{', '.join(PREFIX + name for name in request.names)}")
+            # told by the loop: the SDK deadlocks when its server is called from here
+            self._statuses.put(f"no answer from {NODE} within {PARAMETER_TIMEOUT_S:g} s to "
+                               f"setting {', '.join(PREFIX + n for n in request.names)}")
 
     # -- inside ----------------------------------------------------------------------
     def _log(self, topic: str, data: bytes, stamp: int | None = None) -> None:

@@ -426,7 +426,10 @@ class _GraphRun:
         processes = {child.name: child.process.pid for child in self.children}
         processes["exo_orchestrator"] = os.getpid()
         found = endpoints(processes)
-        summary = check_host_only(found, self.request.fastdds_profile or FASTDDS_PROFILE)
+        # the live view's port is one the user opened (--foxglove-host says so)
+        opened = frozenset({self.live.port}) if self.live is not None else frozenset()
+        summary = check_host_only(found, self.request.fastdds_profile or FASTDDS_PROFILE,
+                                  opened)
         return {"summary": summary, "endpoints": [str(e) for e in found]}
 
     def _on_clock(self, msg) -> None:

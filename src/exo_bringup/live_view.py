@@ -42,14 +42,12 @@ from foxglove.websocket import Capability
 
 from exo_common.cdr import CdrError, JointStateEncoder, decode_joint_state, encode_tf_message
 from exo_common.errors import UsageError
-
-from .ws_guard import FrameGuard
 from exo_common.stamps import JOINTS
 from exo_plant.kinematics import frame_transforms
 from exo_trajectory.buffer import MalformedReference, ReferenceBuffer, reference_samples_from_cdr
 
-DEFAULT_PORT = 8765
-DEFAULT_HOST = "127.0.0.1"
+from .ws_guard import FrameGuard
+
 NODE = "exo_controller"
 PREFIX = NODE + "."  # a controller parameter's name as the client sees it
 PARAMETER_TIMEOUT_S = 2.0  # an SDK thread waits this long for the loop's answer

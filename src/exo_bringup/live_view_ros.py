@@ -24,8 +24,15 @@ from trajectory_msgs.msg import JointTrajectory
 from exo_common import rclpy_private
 from exo_common.ros import CLOCK_QOS, COMMAND_QOS, REFERENCE_QOS, REPORT_QOS, STATE_QOS
 
-from .live_view import GRAPH_TOPICS, NODE, PREFIX, LiveView, ParameterRefused, from_client, \
-    to_client
+from .live_view import (
+    GRAPH_TOPICS,
+    NODE,
+    PREFIX,
+    LiveView,
+    ParameterRefused,
+    from_client,
+    to_client,
+)
 
 REFRESH_S = 1.0  # between reads of the controller's parameters
 # a read still unanswered after this is given up (a request sent just as the services

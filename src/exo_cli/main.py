@@ -39,6 +39,20 @@ class _Parser(argparse.ArgumentParser):
                                f"(see {self.prog} --help)\n")
 
 
+DEFAULT_FOXGLOVE_PORT = 8765  # Foxglove's own default
+LOOPBACK = ("127.0.0.1", "localhost", "::1")
+
+
+def _port(text: str) -> int:
+    try:
+        port = int(text)
+    except ValueError:
+        port = -1
+    if not 1 <= port <= 65535:
+        raise argparse.ArgumentTypeError(f"expected a port in 1..65535, got {text!r}")
+    return port
+
+
 def _switch(text: str) -> Switch:
     try:
         return Switch.parse(text)
@@ -105,6 +119,13 @@ def _parser() -> argparse.ArgumentParser:
                      help="a Fast DDS XML profile for every process of the run, in place of "
                           "the shipped host-only one; the run is refused (exit 2) when it "
                           "makes a process listen beyond this host (docs/safety.md)")
+    run.add_argument("--foxglove", type=_port, nargs="?", const=DEFAULT_FOXGLOVE_PORT,
+                     metavar="PORT",
+                     help="serve the run live to Foxglove (a Foxglove SDK WebSocket server "
+                          f"on PORT, default {DEFAULT_FOXGLOVE_PORT}; docs/foxglove.md)")
+    run.add_argument("--foxglove-host", metavar="HOST",
+                     help="the address the Foxglove server binds (default 127.0.0.1; the "
+                          "server has no authentication)")
     run.add_argument("--out", type=Path, metavar="DIR",
                      help="output directory (default: results/run/SCENARIO_CONTROLLER_MODE)")
 
@@ -279,8 +300,19 @@ def _run(args) -> int:
     out = output_folder(args.out or Path("results") / "run" / f"{scenario.name}_{law}_{args.mode}")
     if args.fastdds_profile is not None and not args.fastdds_profile.is_file():
         raise UsageError(f"--fastdds-profile {args.fastdds_profile}: no such file")
+    if args.foxglove_host is not None and args.foxglove is None:
+        raise UsageError("--foxglove-host: only with --foxglove")
+    host = args.foxglove_host or "127.0.0.1"
     request = RunRequest(scenario, law, args.mode, None, tuple(args.switch), args.bag, out,
-                         args.rt_priority, fastdds_profile=args.fastdds_profile)
+                         args.rt_priority, fastdds_profile=args.fastdds_profile,
+                         foxglove_port=args.foxglove, foxglove_host=host)
+    if args.foxglove is not None:
+        if host not in LOOPBACK:
+            print(f"warning: --foxglove-host {host}: the Foxglove server has no "
+                  f"authentication: anyone who reaches {host}:{args.foxglove} watches the "
+                  "run and can set exo_controller's parameters", file=sys.stderr)
+        print(f"foxglove: ws://{host}:{args.foxglove} (Foxglove: Open connection, Foxglove "
+              "WebSocket; layout: config/foxglove/exo_adrc.json)", file=sys.stderr)
     tty = sys.stderr.isatty()
     reported = [0.0]
 
@@ -319,6 +351,14 @@ def _run(args) -> int:
         print(f"warning: exo_metrics lost {document['lost_samples']} and refused "
               f"{document['rejected_samples']} samples")
     print(metrics_table(document["joints"]))
+    if document["foxglove"]:
+        live = document["foxglove"]
+        refused = ", ".join(f"{n} for {why}" for why, n in
+                            live["clients_disconnected"].items())
+        print(f"foxglove: {live['clients']} client(s)"
+              + (f", disconnected: {refused}" if refused else "")
+              + f"; parameters set {live['parameters_accepted']}, refused "
+                f"{live['parameters_refused']}")
     if document["bag"]:
         print(f"bag: {document['bag']}")
         if not document["bag_complete"]:

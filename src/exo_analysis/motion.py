@@ -26,6 +26,12 @@ from .plots import LABELS, save_figure
 POSE_EVERY = 0.25       # s between the strip's poses
 POSES_PER_ROW = 8       # 2 s a row: one stride of cga_stride per row
 FRAME_EVERY = 0.04      # s of the run between the GIF's frames, played at 25 fps: real time
+# a long run keeps these counts by spacing poses and frames wider (whole multiples of the
+# periods above, said in the title): 16 s of poses and 30 s of frames at the periods;
+# an hour's run would otherwise draw a strip past matplotlib's 2^16 px and hold 90,000
+# frames (15 GB) in the GIF writer
+MAX_POSES = 64
+MAX_FRAMES = 750
 STRIP_WIDTH = 10.0      # in
 PAD = 0.06              # of the leg's length, around the drawn legs
 GIF_SIZE = (3.0, 3.0)   # in, at GIF_DPI: 240 x 240 px
@@ -72,6 +78,13 @@ def _every(times: np.ndarray, period: float) -> np.ndarray:
     return np.unique(np.searchsorted(times, targets - TIME_TOLERANCE))
 
 
+def _period(times: np.ndarray, period: float, most: int) -> float:
+    """``period``, or its smallest whole multiple that gives at most ``most`` poses over
+    ``times``."""
+    count = int(math.floor((times[-1] - times[0] + TIME_TOLERANCE) / period)) + 1
+    return period * math.ceil(count / most)
+
+
 def _legs(L1: float, L2: float, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(x, z), each (n, 3): hip, knee and foot of each of the n poses ``q`` (n, 2)."""
     knee_x, knee_z, foot_x, foot_z = leg_points(L1, L2, q[:, 0], q[:, 1], ops=ARRAY)
@@ -96,24 +109,28 @@ class _Poses(NamedTuple):
     pad: float             # m
 
 
-def _poses(times, q, reference, L1: float, L2: float, period: float) -> _Poses:
-    """The poses every ``period`` s of a run (arguments as :func:`strip_figure`'s)."""
+def _poses(times, q, reference, L1: float, L2: float, period: float,
+           most: int) -> tuple[_Poses, float]:
+    """The poses every ``period`` s of a run, or every whole multiple of it that gives at
+    most ``most`` (arguments as :func:`strip_figure`'s); and that period."""
     times, q, reference = _checked(times, q, reference, L1, L2)
+    period = _period(times, period, most)
     at = _every(times, period)
     (mx, mz), (rx, rz) = _legs(L1, L2, q[at]), _legs(L1, L2, reference[at])
     return _Poses(times[at], (mx, mz), (rx, rz), _extent(mx, rx), _extent(mz, rz),
-                  PAD * (L1 + L2))
+                  PAD * (L1 + L2)), period
 
 
 def strip_figure(times, q, reference, L1: float, L2: float, title: str = "") -> Figure:
-    """The strip: a pose every POSE_EVERY s from the first sample, left to right,
-    POSES_PER_ROW a row; the measured leg ``q`` solid, the ``reference`` ghosted behind
-    it, each pose labelled with its sample's time. ``q`` and ``reference`` are (N, 2)
-    hip and knee angles in rad at ``times`` (N,) s; L1, L2 the thigh and shank in m.
+    """The strip: a pose every POSE_EVERY s from the first sample (at most MAX_POSES: a
+    longer run's poses are a whole multiple of it apart), left to right, POSES_PER_ROW a
+    row; the measured leg ``q`` solid, the ``reference`` ghosted behind it, each pose
+    labelled with its sample's time. ``q`` and ``reference`` are (N, 2) hip and knee
+    angles in rad at ``times`` (N,) s; L1, L2 the thigh and shank in m.
 
     Each pose's legs are Line2D of hip, knee and foot (gid "measured" or "reference"),
     offset along x by the column's spacing: wide enough that no two poses overlap."""
-    poses = _poses(times, q, reference, L1, L2, POSE_EVERY)
+    poses, every = _poses(times, q, reference, L1, L2, POSE_EVERY, MAX_POSES)
     (mx, mz), (rx, rz), (low_x, high_x), (low_z, high_z), pad = poses[1:]
     spacing = high_x - low_x + 2.0 * pad
     label_room = 3.0 * pad  # above the highest point, for the time labels
@@ -137,8 +154,8 @@ def strip_figure(times, q, reference, L1: float, L2: float, title: str = "") -> 
         ax.axis("off")
     fig.legend(*axes[0].get_legend_handles_labels(), loc="lower center", ncol=2, fontsize=8,
                frameon=False)
-    fig.suptitle(f"{title}\nthe leg every {POSE_EVERY:g} s, left to right, "
-                 f"{POSES_PER_ROW * POSE_EVERY:g} s a row (hip at the top, foot forward to "
+    fig.suptitle(f"{title}\nthe leg every {every:g} s, left to right, "
+                 f"{POSES_PER_ROW * every:g} s a row (hip at the top, foot forward to "
                  f"the right; thigh {L1:g} m, shank {L2:g} m)".strip(), fontsize=9)
     return fig
 
@@ -153,9 +170,12 @@ def stick_strip(times, q, reference, L1: float, L2: float, path: Path,
 def motion_gif(times, q, reference, L1: float, L2: float, path: Path,
                title: str = "") -> Path:
     """An animated GIF of the run: a frame every FRAME_EVERY s of it, played at that
-    rate, the measured leg solid over the reference ghosted, and the sample's time.
-    Arguments as :func:`strip_figure`'s."""
-    poses = _poses(times, q, reference, L1, L2, FRAME_EVERY)
+    rate (at most MAX_FRAMES: a longer run's frames are a whole multiple of it apart, played
+    faster than real time, which the title says), the measured leg solid over the reference
+    ghosted, and the sample's time. Arguments as :func:`strip_figure`'s."""
+    poses, every = _poses(times, q, reference, L1, L2, FRAME_EVERY, MAX_FRAMES)
+    if every > FRAME_EVERY:
+        title = f"{title} ({every / FRAME_EVERY:g}x real time)".strip()
     (mx, mz), (rx, rz), (low_x, high_x), (low_z, high_z), pad = poses[1:]
     fig = Figure(figsize=GIF_SIZE)
     ax = fig.subplots()

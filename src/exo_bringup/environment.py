@@ -10,6 +10,17 @@ from exo_common.data import package_file
 FASTDDS_PROFILE = package_file("exo_bringup", "fastdds.xml")
 
 
+# Unset for every process of a run: rcl still honours ROS_LOCALHOST_ONLY, which Jazzy
+# deprecated, and 1 (common in older set-ups) overrides the discovery range and opens UDP
+# on every interface; 0 would print rcl's deprecation warning in every process.
+CLEARED = ("ROS_LOCALHOST_ONLY",)
+
+
+def cleared(variables) -> dict[str, str]:
+    """``variables`` (an environment) without the CLEARED ones: a run's child's base."""
+    return {key: value for key, value in variables.items() if key not in CLEARED}
+
+
 def ros_environment(domain_id: int, profile=None) -> dict[str, str]:
     """The ROS 2 variables of every process of a run (and of ``exo bench``'s ping-pong),
     with the Fast DDS ``profile`` (default: the shipped host-only FASTDDS_PROFILE)."""
@@ -27,8 +38,11 @@ def ros_environment(domain_id: int, profile=None) -> dict[str, str]:
 
 @contextlib.contextmanager
 def environment(values: dict[str, str]):
-    """Set environment variables for the duration of the block, then restore them."""
-    saved = {key: os.environ.get(key) for key in values}
+    """Set environment variables for the duration of the block, and unset the CLEARED
+    ones, then restore them all."""
+    saved = {key: os.environ.get(key) for key in (*values, *CLEARED)}
+    for key in CLEARED:
+        os.environ.pop(key, None)
     os.environ.update(values)
     try:
         yield

@@ -44,7 +44,7 @@ from exo_sim.scenario import Scenario
 from exo_trajectory.limits import check_limits
 
 from .domain import lease_domain
-from .environment import environment, ros_environment
+from .environment import cleared, environment, ros_environment
 from .processes import NodeProcess, StopSignals, stop_processes
 from .recorder import OPTIONAL_TOPICS
 
@@ -208,7 +208,7 @@ class _GraphRun:
             run_file.write_text(yaml.safe_dump(_run_parameters(request, self.duration),
                                                sort_keys=False))
             ros_env = ros_environment(self.lease.domain_id, request.fastdds_profile)
-            env = dict(os.environ, PYTHONUNBUFFERED="1", **ros_env,
+            env = dict(cleared(os.environ), PYTHONUNBUFFERED="1", **ros_env,
                        **{PARENT_PID_ENV: str(os.getpid())})
             env.pop(RT_PRIORITY_ENV, None)  # only the critical path gets it, from this run
             self.launched = time.perf_counter()
@@ -330,10 +330,7 @@ class _GraphRun:
         node.create_subscription(Clock, "/clock", self._on_clock, CLOCK_QOS)
         node.create_subscription(DiagnosticArray, "/diagnostics", self._on_diagnostics,
                                  REPORT_QOS)
-        # the leg for viewers, latched: robot_state_publisher's role in a ROS 2 bring-up
         description = scenario_robot_description(scenario)
-        node.create_publisher(String, "/robot_description", DESCRIPTION_QOS).publish(
-            String(data=description))
         if request.bag is not None:
             self.recorder = BagRecorder(
                 rclpy.create_node("exo_recorder", context=self.context), request.bag,
@@ -361,6 +358,10 @@ class _GraphRun:
         self._wait_connected()
         connected_unix = time.time()  # a client's clock: the live view's first-frame figure
         network = self._check_network()
+        # the leg for viewers, latched: robot_state_publisher's role in a ROS 2 bring-up;
+        # only now, as the patient's model must not leave a run the audit refuses
+        node.create_publisher(String, "/robot_description", DESCRIPTION_QOS).publish(
+            String(data=description))
         connected = time.perf_counter()
         self._start()
         self.started = True

@@ -16,7 +16,6 @@ foot, exo_plant.kinematics), stamped with that sample.
 """
 from __future__ import annotations
 
-import math
 import struct
 from pathlib import Path
 
@@ -38,8 +37,16 @@ from std_msgs.msg import Float64MultiArray
 from trajectory_msgs.msg import JointTrajectory
 
 from exo_common import rclpy_private
-from exo_common.cdr import CdrError, decode_effort_command, decode_joint_state, encode_tf_message
-from exo_common.ros import CLOCK_QOS, COMMAND_QOS, REFERENCE_QOS, REPORT_QOS, STATE_QOS
+from exo_common.cdr import CdrError, decode_effort_command, encode_tf_message
+from exo_common.guard import MessageGuard
+from exo_common.ros import (
+    CLOCK_QOS,
+    COMMAND_QOS,
+    EFFORT_COMMAND_QOS,
+    REFERENCE_QOS,
+    REPORT_QOS,
+    STATE_QOS,
+)
 from exo_plant.kinematics import frame_transforms
 
 # Each topic's QoS, with a history of 20 s at 1 kHz: the recorder drains from the
@@ -151,13 +158,17 @@ class BagRecorder:
         self._tf = self.writer.add_connection("/tf", "tf2_msgs/msg/TFMessage",
                                               typestore=typestore)
         self._leg_lengths = leg_lengths
-        self._derived = {"/robot_description": 1, "/tf": 0}
+        self._frames_guard = MessageGuard(dt_ns, need_position=True, need_effort=False)
+        self._derived = dict.fromkeys(DERIVED_TOPICS, 0)
+        self._derived["/robot_description"] = 1
         self._channels = []
         topics = TOPICS
         self.per_sample_topics = PER_SAMPLE_TOPICS
         if forward_effort_topic is not None:
+            # volatile, as the plant listens: a volatile writer (ros2 topic pub) matches a
+            # volatile reader only, and what the plant applies must be in the bag
             effort = (forward_effort_topic, Float64MultiArray, "std_msgs/msg/Float64MultiArray",
-                      COMMAND_QOS)
+                      EFFORT_COMMAND_QOS)
             topics = tuple(effort if row[0] == "/joint_command" else row for row in TOPICS)
             self.per_sample_topics = tuple(forward_effort_topic if t == "/joint_command" else t
                                            for t in PER_SAMPLE_TOPICS)
@@ -173,14 +184,14 @@ class BagRecorder:
                 effort_stamp_ns if topic == forward_effort_topic else stamp_ns))
 
     def _write_frames(self, stamp: int, data: bytes) -> None:
-        """/tf for the /joint_states sample ``data``; none for a malformed or non-finite
-        sample (anyone on the domain may publish one: the bag has it on /joint_states)."""
-        try:
-            sec, nanosec, _names, position, _velocity, _effort = decode_joint_state(data)
-        except CdrError:
+        """/tf for the /joint_states sample ``data`` (stamped ``stamp``), its joints matched
+        by name; none for a sample the plant's guard would refuse (anyone on the domain may
+        publish one: the bag has it on /joint_states)."""
+        sample = self._frames_guard.read(data)
+        if sample is None:
             return
-        if len(position) != 2 or not all(map(math.isfinite, position)):
-            return
+        _index, position, _velocity, _effort = sample
+        sec, nanosec = divmod(stamp, 1_000_000_000)
         transforms = frame_transforms(*self._leg_lengths, position[0], position[1])
         self.writer.write(self._tf, stamp, encode_tf_message(sec, nanosec, transforms))
         self._derived["/tf"] += 1

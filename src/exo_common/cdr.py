@@ -182,15 +182,23 @@ def decode_float64_multi_array(data: bytes) -> tuple[list, int, tuple]:
         raise CdrError("dimension label is not UTF-8") from None
 
 
+_STAMP_DIGITS = len(str(2 ** 63 - 1))
+
+
 def decode_effort_command(data: bytes) -> tuple[int | None, tuple]:
     """(stamp in ns or None, data) of a Float64MultiArray effort command: the stamp of the
     layout's last dimension when it is labelled "stamp_ns=N" (N decimal digits), else None
-    (a command from a publisher that does not stamp: ``ros2 topic pub``, a teleop)."""
+    (a command from a publisher that does not stamp: ``ros2 topic pub``, a teleop).
+
+    Raises CdrError for a stamp past a bag's int64 nanoseconds (a longer label is anyone's
+    to send, and int() of thousands of digits raises ValueError)."""
     dims, _offset, values = decode_float64_multi_array(data)
     if dims:
         label = dims[-1][0]
         digits = label[len(STAMP_LABEL):]
         if label.startswith(STAMP_LABEL) and digits.isascii() and digits.isdigit():
+            if len(digits) > _STAMP_DIGITS or int(digits) >= 2 ** 63:
+                raise CdrError(f"stamp_ns past 2^63 - 1 ns: {digits[:24]}...")
             return int(digits), values
     return None, values
 

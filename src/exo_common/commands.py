@@ -15,6 +15,9 @@ JOINT_COMMAND_TOPIC = "/joint_command"
 COMMAND_INTERFACES = ("joint_command", "forward_effort")
 # an absolute ROS 2 topic name: tokens of letters, digits and single inner underscores
 TOPIC_PATTERN = r"(/[A-Za-z][A-Za-z0-9]*(_[A-Za-z0-9]+)*)+"
+# the graph's own topics, each of one type: an effort topic there would clash with it
+GRAPH_TOPICS = ("/joint_states", JOINT_COMMAND_TOPIC, "/exo/reference", "/exo/metrics",
+                "/exo/eso", "/clock", "/diagnostics", "/robot_description", "/tf")
 
 COMMAND_INTERFACE_SPECS = (
     ParamSpec("command_interface", "string", "joint_command",
@@ -25,7 +28,7 @@ COMMAND_INTERFACE_SPECS = (
     ParamSpec("forward_effort.topic", "string", "/effort_controller/commands",
               "forward_effort: the topic of the effort commands (a JointGroupEffortController "
               "named effort_controller listens on /effort_controller/commands)",
-              pattern=TOPIC_PATTERN, read_only=True),
+              pattern=TOPIC_PATTERN, excluded=GRAPH_TOPICS, read_only=True),
 )
 
 

@@ -40,7 +40,8 @@ class ParamSpec:
     ``double_array``. ``low``/``high`` bound numbers (and every element of a
     ``double_array``); ``low_open`` makes the lower bound exclusive (x > low).
     ``choices`` restricts strings, and so does ``pattern`` (a regular expression the
-    whole string must match). ``length`` fixes an array's size.
+    whole string must match), except the ``excluded`` strings. ``length`` fixes an
+    array's size.
     ``read_only`` marks structure that cannot change once a node runs.
     """
 
@@ -55,13 +56,15 @@ class ParamSpec:
     length: int | None = None
     read_only: bool = False
     pattern: str = ""
+    excluded: tuple[str, ...] = ()
 
     def allowed(self) -> str:
         """The allowed values in words, for error messages and descriptors."""
         if self.choices:
             return "one of " + ", ".join(repr(c) for c in self.choices)
         if self.pattern:
-            return f"a string matching {self.pattern}"
+            other = (", other than " + ", ".join(self.excluded)) if self.excluded else ""
+            return f"a string matching {self.pattern}{other}"
         parts = []
         if self.low is not None:
             parts.append(f"{'>' if self.low_open else '>='} {self.low:g}")
@@ -96,7 +99,8 @@ class ParamSpec:
             return value
         if self.type == "string":
             if not isinstance(value, str) or (self.choices and value not in self.choices) \
-                    or (self.pattern and not re.fullmatch(self.pattern, value)):
+                    or (self.pattern and not re.fullmatch(self.pattern, value)) \
+                    or value in self.excluded:
                 raise ParameterError(self.name, f"expected {self.allowed()}, {got}")
             return value
         if self.type == "int":

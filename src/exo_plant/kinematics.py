@@ -24,7 +24,7 @@ from typing import NamedTuple
 from exo_common.ops import SCALAR
 
 BASE_FRAME = "pelvis"
-LINK_FRAMES = ("thigh", "shank", "foot")
+THIGH, SHANK, FOOT = "thigh", "shank", "foot"  # the links' frames, as /tf and the URDF name them
 JOINT_AXIS = (0.0, -1.0, 0.0)  # both joints, in their parent's frame
 
 
@@ -58,6 +58,6 @@ _IDENTITY = (0.0, 0.0, 0.0, 1.0)
 def frame_transforms(L1: float, L2: float, q1: float, q2: float) -> tuple[Transform, ...]:
     """pelvis -> thigh (at the hip), thigh -> shank (at the knee), shank -> foot: the
     transforms /tf carries for joint angles (q1, q2)."""
-    return (Transform(BASE_FRAME, "thigh", (0.0, 0.0, 0.0), _about_joint_axis(q1)),
-            Transform("thigh", "shank", (0.0, 0.0, -L1), _about_joint_axis(q2)),
-            Transform("shank", "foot", (0.0, 0.0, -L2), _IDENTITY))
+    return (Transform(BASE_FRAME, THIGH, (0.0, 0.0, 0.0), _about_joint_axis(q1)),
+            Transform(THIGH, SHANK, (0.0, 0.0, -L1), _about_joint_axis(q2)),
+            Transform(SHANK, FOOT, (0.0, 0.0, -L2), _IDENTITY))

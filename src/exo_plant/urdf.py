@@ -4,10 +4,11 @@ Links ``pelvis`` (the fixed base), ``thigh``, ``shank`` and ``foot``; revolute j
 ``hip`` and ``knee`` about -y (exo_plant.kinematics states the conventions: q = 0
 hanging, hip flexion and knee extension positive), and a fixed ``ankle`` at the shank's
 end. Each link's inertial is the model's: mass m_i on the link's axis r_i below its joint,
-and I_i about the joint axis (iyy). The inertia about the link's long axis (izz) and ixx
-are not part of the planar model: ixx = iyy (a link symmetric about its axis) and izz =
-iyy / 10, which satisfies the triangle inequalities and leaves the sagittal dynamics
-unchanged. Joint limits: position and velocity from the range-of-motion table
+and I_i about the centre of mass, around an axis parallel to the joint's (iyy; the model's
+I1, I2). The inertia about the link's long axis (izz) and ixx are not part of the planar
+model: ixx = iyy (a link symmetric about its axis) and izz = iyy / 10, which satisfies the
+triangle inequalities and leaves the sagittal dynamics unchanged. Joint limits: position
+and velocity from the range-of-motion table
 (``limits.*``), effort from the command's torque limit.
 
 The URDF is the ``textbook`` rigid body. The ``paper`` variant (Eq. 3-5 as printed) is not
@@ -15,16 +16,17 @@ the dynamics of any rigid body; its URDF is the same leg, and says so in a comme
 """
 from __future__ import annotations
 
+import re
 from xml.sax.saxutils import escape
 
 from exo_common.stamps import JOINTS
 
-from .kinematics import BASE_FRAME, JOINT_AXIS
+from .kinematics import BASE_FRAME, FOOT, JOINT_AXIS, SHANK, THIGH
 from .model import PlantParams
 
 ROBOT_NAME = "exo_leg"
 _AXIAL_FRACTION = 0.1  # izz / iyy, see the module docstring
-_RADIUS = {"thigh": 0.06, "shank": 0.045}  # m, how thick the viewer draws the links
+_RADIUS = {THIGH: 0.06, SHANK: 0.045}  # m, how thick the viewer draws the links
 
 
 def _number(value: float) -> str:
@@ -77,8 +79,10 @@ def robot_description(params: PlantParams, limits, effort_limit: tuple[float, fl
     if p.variant != "textbook":
         note += (": Eq. 3-5 as printed are no rigid body; this is the textbook leg with "
                  "the same parameters")
-    header = escape(f"exo-adrc leg, generated from the plant parameters ({note}). "
-                    + comment).replace("--", "- -")
+    # "--" may not appear in an XML comment: a file name's dashes are spaced out
+    header = re.sub(r"-{2,}", lambda dashes: " ".join(dashes.group()),
+                    escape(f"exo-adrc leg, generated from the plant parameters ({note}). "
+                           + comment))
     hip, knee = ((limits.position_min[i], limits.position_max[i], effort_limit[i],
                   limits.velocity_max[i]) for i in range(len(JOINTS)))
     return (f"""<?xml version="1.0"?>
@@ -93,11 +97,11 @@ def robot_description(params: PlantParams, limits, effort_limit: tuple[float, fl
     </visual>
   </link>
 """
-            + _link("thigh", p.L1, p.r1, p.m1, p.I1, "leg")
-            + _joint("hip", BASE_FRAME, "thigh", 0.0, *hip)
-            + _link("shank", p.L2, p.r2, p.m2, p.I2, "leg")
-            + _joint("knee", "thigh", "shank", p.L1, *knee)
-            + f"""  <link name="foot">
+            + _link(THIGH, p.L1, p.r1, p.m1, p.I1, "leg")
+            + _joint("hip", BASE_FRAME, THIGH, 0.0, *hip)
+            + _link(SHANK, p.L2, p.r2, p.m2, p.I2, "leg")
+            + _joint("knee", THIGH, SHANK, p.L1, *knee)
+            + f"""  <link name="{FOOT}">
     <visual>
       <origin xyz="0.05 0 -0.02" rpy="0 0 0"/>
       <geometry><box size="0.22 0.09 0.05"/></geometry>
@@ -105,8 +109,8 @@ def robot_description(params: PlantParams, limits, effort_limit: tuple[float, fl
     </visual>
   </link>
   <joint name="ankle" type="fixed">
-    <parent link="shank"/>
-    <child link="foot"/>
+    <parent link="{SHANK}"/>
+    <child link="{FOOT}"/>
     <origin xyz="{_xyz(0, 0, 0.0 - p.L2)}" rpy="0 0 0"/>
   </joint>
 </robot>

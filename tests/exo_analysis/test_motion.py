@@ -51,6 +51,26 @@ def test_the_strip_has_a_pose_every_quarter_second_at_the_leg_s_points():
     assert labels == [f"{0.25 * i:.2f} s" for i in range(9)]
 
 
+def test_an_hours_strip_keeps_64_poses_a_whole_multiple_of_the_period_apart():
+    times = np.arange(0.0, 3600.0, 0.01)  # an hour (sampled at 100 Hz to keep the test light)
+    q = np.column_stack([0.3 * np.sin(times), -0.5 + 0.2 * np.cos(times)])
+    fig = strip_figure(times, q, q, L1, L2)
+    measured = _legs(fig, "measured")
+    assert len(measured) == 64 == motion.MAX_POSES
+    labels = [float(text.get_text().split()[0]) for ax in fig.axes for text in ax.texts]
+    assert labels[:3] == [0.0, 56.25, 112.5]  # 14401 quarter seconds: every 225th of them
+    assert fig.get_figheight() * 110 < 2 ** 16  # save_figure's dpi: matplotlib's limit
+    assert "the leg every 56.25 s" in fig.texts[0].get_text()
+
+
+@pytest.mark.parametrize("seconds, every", [(8.0, 0.04), (30.0, 0.04), (30.04, 0.08),
+                                            (3600.0, 4.8)])
+def test_the_gif_keeps_at_most_750_frames_spaced_a_whole_multiple_of_40_ms(seconds, every):
+    times = np.arange(int(round(seconds / 0.01))) * 0.01
+    assert motion._period(times, motion.FRAME_EVERY, motion.MAX_FRAMES) == pytest.approx(every)
+    assert len(motion._every(times, every)) <= motion.MAX_FRAMES
+
+
 def test_times_summed_sample_by_sample_still_put_each_pose_on_its_sample():
     times, q, reference = _run(2.0)
     summed = np.cumsum(np.full(len(times), DT)) - DT  # off k DT in the last bits

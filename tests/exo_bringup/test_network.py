@@ -60,8 +60,8 @@ def test_loopback_and_multicast_groups_are_host_only_and_say_where():
 
 @pytest.mark.parametrize("address", ["0.0.0.0", "192.0.2.2", "::"])
 def test_a_socket_beyond_loopback_is_refused_naming_the_profile_and_the_process(address):
-    with pytest.raises(ExposedRun, match=rf"profile user\.xml opens interfaces beyond this "
-                                         rf"host: 1 sockets of exo_metrics on "):
+    with pytest.raises(ExposedRun, match=r"profile user\.xml opens interfaces beyond this "
+                                         r"host: 1 sockets of exo_metrics on "):
         check_host_only([_endpoint("127.0.0.1"), _endpoint(address, process="exo_metrics")],
                         "user.xml")
 
@@ -102,6 +102,8 @@ def remote_host():
              (("addr", "add", f"{remote_address}/30", "dev", there), namespace),
              (("link", "set", there, "up"), namespace),
              (("link", "set", "lo", "up"), namespace)]
+    _ip("link", "del", here)  # what a killed session with the same tag left behind
+    _ip("netns", "del", namespace)
     try:
         for args, inside in steps:
             result = _ip(*args, namespace=inside)
@@ -175,9 +177,12 @@ def test_a_profile_that_listens_beyond_this_host_is_refused_in_one_line(tmp_path
 
 
 @pytest.mark.ros
-def test_a_run_says_it_listens_on_this_host_only(tmp_path):
+@pytest.mark.parametrize("localhost_only", [None, "1"])
+def test_a_run_says_it_listens_on_this_host_only(tmp_path, localhost_only):
+    # ROS_LOCALHOST_ONLY=1 in the user's shell: rcl would open UDP on every interface
+    env = {} if localhost_only is None else {"ROS_LOCALHOST_ONLY": localhost_only}
     result = exo("run", "--scenario", "paper_nominal", "--duration", "0.2", "--out",
-                 str(tmp_path / "out"))
+                 str(tmp_path / "out"), env=env)
     assert result.returncode == 0, result.stderr
     assert "network: host only: " in result.stdout
     document = json.loads((tmp_path / "out" / "metrics.json").read_text())

@@ -169,6 +169,18 @@ def test_an_effort_commands_stamp_is_read_from_the_layout_only_when_written_so(d
         stamp, (1.0, 2.0))
 
 
+@pytest.mark.parametrize("digits", ["9" * 20, "1" * 5000, str(2 ** 63)])
+def test_an_effort_stamp_past_a_bags_int64_nanoseconds_raises_cdr_error(digits):
+    from exo_common.cdr import decode_effort_command
+
+    data = serialize_message(_multi_array((1.0, 2.0), (("hip,knee", 2, 2),
+                                                       (f"stamp_ns={digits}", 1, 1))))
+    with pytest.raises(CdrError, match="past 2\\^63"):
+        decode_effort_command(data)
+    assert decode_effort_command(serialize_message(_multi_array(
+        (1.0, 2.0), ((f"stamp_ns={2 ** 63 - 1}", 1, 1),))))[0] == 2 ** 63 - 1
+
+
 @pytest.mark.parametrize("data", [b"", b"\x01\x00\x00\x00" + b"\x00" * 16,
                                   b"\x00\x01\x00\x00\xff\xff\xff\x00" + b"\x00" * 8])
 def test_malformed_float64_multi_array_bytes_raise_cdr_error(data):

@@ -133,3 +133,9 @@ def test_the_paper_variant_says_its_urdf_is_the_textbook_leg():
     text = robot_description(PlantParams(variant="paper"), LIMITS, EFFORT)
     assert "no rigid body" in text
     assert "no rigid body" not in robot_description(PlantParams(), LIMITS, EFFORT)
+
+
+def test_a_file_name_with_dashes_keeps_the_urdf_well_formed():
+    text = robot_description(PlantParams(), LIMITS, EFFORT, comment="from my---patient--x.yaml")
+    assert ET.fromstring(text).get("name") == "exo_leg"
+    assert "--" not in text.split("<!--", 1)[1].split("-->", 1)[0]

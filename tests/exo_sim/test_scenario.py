@@ -221,3 +221,13 @@ def test_a_forward_effort_topic_that_is_no_absolute_topic_name_is_refused(tmp_pa
     with pytest.raises(ScenarioError, match=r"forward_effort\.topic: expected a string "
                                             "matching"):
         load_scenario("paper_nominal", params_files=(path,))
+
+
+@pytest.mark.parametrize("topic", ["/joint_command", "/joint_states", "/clock", "/tf"])
+def test_a_forward_effort_topic_on_one_of_the_graphs_own_topics_is_refused(tmp_path, topic):
+    path = _params_file(tmp_path, f"/**:\n  ros__parameters:\n    forward_effort: "
+                                  f"{{topic: '{topic}'}}\n")
+    with pytest.raises(ScenarioError, match=r"forward_effort\.topic: expected a string "
+                                            r"matching .*, other than /joint_states, "
+                                            r"/joint_command, .*, got '" + topic + "'"):
+        load_scenario("paper_nominal", params_files=(path,))

@@ -73,8 +73,10 @@ class PlantNode(Node):
         self.sim = PlantSimulator.from_config(self.config)
         samples = int(round(values["duration"] / dt))
         self.timing = TimingStats(samples)
-        self.rules = (stepping.RealtimeRules(self.sim, samples, self.watchdog, self.timing)
-                      if self.mode == "realtime" else stepping.LockstepRules(self.sim, samples))
+        topic = command_topic(values)
+        self.rules = (stepping.RealtimeRules(self.sim, samples, self.watchdog, self.timing, topic)
+                      if self.mode == "realtime" else
+                      stepping.LockstepRules(self.sim, samples, topic))
         self._on_parameter("lockstep.hold_at", values["lockstep.hold_at"])
         self.references = ReferenceReader(self.dt_ns, self.get_logger())
         self.start_point, self._reference_sub = None, None

@@ -37,6 +37,7 @@ Codes are small ints; torques are (hip, knee) tuples.
 """
 from __future__ import annotations
 
+from exo_common.commands import JOINT_COMMAND_TOPIC
 from exo_common.stamps import first_sample_at
 
 from .simulator import PlantSimulator
@@ -71,9 +72,10 @@ RESTORED = 3
 class LockstepRules:
     """A lockstep run of ``samples`` samples of ``sim`` (see the module docstring)."""
 
-    def __init__(self, sim: PlantSimulator, samples: int):
+    def __init__(self, sim: PlantSimulator, samples: int, topic: str = JOINT_COMMAND_TOPIC):
         self.sim = sim
         self.samples = samples
+        self.topic = topic  # where the commands come from, for the reasons given
         self.hold_index = -1  # the sample to hold at (-1: none)
         self.applied = ZERO_TORQUE  # the torque that acted up to the current sample
         self.running = False  # from start to the end of the run, holds included
@@ -130,7 +132,7 @@ class LockstepRules:
             return IGNORED
         if now - self.waiting_since > command_timeout:
             self.stop()
-            self.reason = (f"no /joint_command for sample {self.sim.k} (t = "
+            self.reason = (f"no {self.topic} for sample {self.sim.k} (t = "
                            f"{self.sim.time:.3f} s) within lockstep.command_timeout = "
                            f"{command_timeout:g} s")
             return GIVE_UP
@@ -161,9 +163,10 @@ class RealtimeRules:
     module docstring); tick and command events go to ``timing``."""
 
     def __init__(self, sim: PlantSimulator, samples: int, watchdog: CommandWatchdog,
-                 timing: TimingStats):
+                 timing: TimingStats, topic: str = JOINT_COMMAND_TOPIC):
         self.sim = sim
         self.samples = samples
+        self.topic = topic  # where the commands come from, for the reasons given
         self.watchdog = watchdog
         self.timing = timing
         self.applied = ZERO_TORQUE
@@ -255,10 +258,10 @@ class RealtimeRules:
         k = self.sim.k
         t = (k - 1) * self.sim.dt
         if change == RESTORED:
-            return f"fresh /joint_command at t = {t:.3f} s: torque restored"
-        why = (f"no /joint_command for {self.schedule.deadline(k) - self.latest_time:.3f} s"
+            return f"fresh {self.topic} at t = {t:.3f} s: torque restored"
+        why = (f"no {self.topic} for {self.schedule.deadline(k) - self.latest_time:.3f} s"
                if change == OFF_SILENT else
-               f"the newest /joint_command answers sample {self.latest_index}")
+               f"the newest {self.topic} answers sample {self.latest_index}")
         return (f"safe torque off at sample {k} (t = {t:.3f} s): {why}; "
                 f"command_timeout = {self.watchdog.timeout:g} s")
 

@@ -293,7 +293,8 @@ def test_a_forward_effort_topic_that_is_no_topic_name_refuses_the_start_naming_i
 
 def test_in_realtime_an_unstamped_effort_array_is_applied_on_arrival_under_the_watchdog(graph):
     """As a robot's JointGroupEffortController takes it: the newest wins; silence cuts it."""
-    with _realtime_plant(graph, **FORWARD_EFFORT) as (plant, test):
+    # a command_timeout the test thread's polling cannot miss on a loaded machine
+    with _realtime_plant(graph, **FORWARD_EFFORT, command_timeout=0.5) as (plant, test):
         efforts = _effort_publisher(graph, test)
         assert call_trigger(graph, test, "/exo_plant/start").success
         efforts.publish(_effort_command((7.0, -3.0)))

@@ -347,3 +347,10 @@ def test_falling_behind_says_by_how_much_and_why_it_may_be():
     rules.due(FIRST_TICK + stepping.MAX_LAG_S + DT)
     assert rules.reason == ("the plant fell 1.001 s behind its realtime schedule at "
                             "t = 0.001 s (more than 1 s: was the process stopped?)")
+
+
+def test_a_forward_effort_plants_reasons_name_its_topic():
+    rules = LockstepRules(_sim(), 10, topic="/effort_controller/commands")
+    rules.start(0.0)
+    assert rules.watch(10.01, RESEND, TIMEOUT) == stepping.GIVE_UP
+    assert rules.reason.startswith("no /effort_controller/commands for sample 0 (t = 0.000 s)")

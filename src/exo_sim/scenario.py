@@ -50,7 +50,7 @@ SET_BY_EXO_RUN = {
     ("exo_plant", "mode"): "--mode",
     ("exo_plant", "duration"): "exo_trajectory.duration or --duration",
     ("exo_plant", "lockstep.hold_at"): "--switch",
-    ("exo_controller", "publish_observer"): "--bag",
+    ("exo_controller", "publish_observer"): "--bag and --foxglove",
     # false for every node (exo_bringup.orchestrator: no node reads its clock)
     **{(node, "use_sim_time"): "exo run (always false)" for node in NODE_SPECS},
 }

@@ -40,8 +40,9 @@ from dataclasses import dataclass, field
 import foxglove
 from foxglove.websocket import Capability
 
-from exo_common.cdr import CdrError, JointStateEncoder, decode_joint_state, encode_tf_message
+from exo_common.cdr import JointStateEncoder, encode_tf_message
 from exo_common.errors import UsageError
+from exo_common.guard import MessageGuard
 from exo_common.stamps import JOINTS
 from exo_plant.kinematics import frame_transforms
 from exo_trajectory.buffer import MalformedReference, ReferenceBuffer, reference_samples_from_cdr
@@ -217,6 +218,7 @@ class LiveView:
         self._description = string_cdr(robot_description)
         self._reference = ReferenceBuffer()
         self._joint_state = JointStateEncoder(JOINTS)
+        self._guard = MessageGuard(dt_ns, need_position=True, need_effort=False)
         self.time_ns = 0  # the latest sample time seen
         self._broadcast_ns = -1
         self.logged = dict.fromkeys(self.channels, 0)
@@ -344,15 +346,15 @@ class LiveView:
                     or channels["/exo/live/error"].has_sinks())
         if not (tf or tracking):
             return
-        try:
-            sec, nanosec, _names, position, velocity, _effort = decode_joint_state(data)
-        except CdrError:
+        # joints by name, and nothing from a sample the plant's guard would refuse (anyone
+        # on the domain may publish one), as the recorder's /tf
+        sample = self._guard.read(data)
+        if sample is None:
             self.malformed += 1
             return
-        if len(position) != 2:
-            self.malformed += 1
-            return
-        stamp = sec * 1_000_000_000 + nanosec
+        _index, position, velocity, _effort = sample
+        stamp = _stamp_ns(data)
+        sec, nanosec = divmod(stamp, 1_000_000_000)
         if tf:
             self._log("/tf", encode_tf_message(
                 sec, nanosec, frame_transforms(self.L1, self.L2, position[0], position[1])),

@@ -10,8 +10,9 @@ client's are read frame by frame (RFC 6455) and passed on only when they are a
 handshake of at most MAX_HANDSHAKE bytes, then masked frames, no message longer than
 MAX_MESSAGE, text messages that are JSON objects with an ``op`` the server's
 capabilities take (CLIENT_OPS), and control frames. Anything else (a binary message:
-no capability here takes one; garbage; an oversized frame) closes both sides at once and
-is counted by reason (:attr:`FrameGuard.refused`). Closing the clients' sockets also
+no capability here takes one; garbage; an oversized frame; no handshake within
+HANDSHAKE_TIMEOUT_S; a client beyond MAX_CLIENTS) closes both sides at once and is
+counted by reason (:attr:`FrameGuard.refused`). Closing the clients' sockets also
 lets the SDK's server stop at once: a subscribed client that no longer reads otherwise
 holds its stop.
 """
@@ -25,6 +26,8 @@ from exo_common.errors import UsageError
 
 MAX_HANDSHAKE = 16 * 1024  # bytes of the HTTP upgrade request
 MAX_MESSAGE = 64 * 1024  # bytes of one client message (a subscription to every topic: ~1 KiB)
+MAX_CLIENTS = 16  # at once; each has two threads here and a queue in the server
+HANDSHAKE_TIMEOUT_S = 10.0
 # what a client may send with the Parameters and Time capabilities (ws-protocol)
 CLIENT_OPS = frozenset({"subscribe", "unsubscribe", "getParameters", "setParameters",
                         "subscribeParameterUpdates", "unsubscribeParameterUpdates"})
@@ -36,35 +39,44 @@ class Refused(Exception):
     """What a client sent that ends its connection; the message is the reason."""
 
 
-def _receive(sock: socket.socket, count: int) -> bytes:
-    data = bytearray()
-    while len(data) < count:
-        chunk = sock.recv(count - len(data))
+class _Reader:
+    """A socket's bytes read exactly as asked for (what a read took beyond is kept)."""
+
+    def __init__(self, sock: socket.socket):
+        self.sock = sock
+        self.buffer = bytearray()
+
+    def _fill(self) -> None:
+        chunk = self.sock.recv(65536)
         if not chunk:
             raise EOFError
-        data += chunk
-    return bytes(data)
+        self.buffer += chunk
 
+    def exactly(self, count: int) -> bytes:
+        while len(self.buffer) < count:
+            self._fill()
+        data = bytes(self.buffer[:count])
+        del self.buffer[:count]
+        return data
 
-def read_handshake(sock: socket.socket) -> bytes:
-    """The client's HTTP upgrade request, up to its blank line."""
-    data = bytearray()
-    while b"\r\n\r\n" not in data:
-        chunk = sock.recv(4096)
-        if not chunk:
-            raise EOFError
-        data += chunk
-        if len(data) > MAX_HANDSHAKE:
+    def handshake(self) -> bytes:
+        """The client's HTTP upgrade request, up to its blank line."""
+        while (end := self.buffer.find(b"\r\n\r\n")) < 0:
+            if len(self.buffer) > MAX_HANDSHAKE:
+                raise Refused("oversized handshake")
+            self._fill()
+        if end + 4 > MAX_HANDSHAKE:
             raise Refused("oversized handshake")
-    if not data.startswith(b"GET "):
-        raise Refused("garbage handshake")
-    return bytes(data)
+        if not self.buffer.startswith(b"GET "):
+            raise Refused("garbage handshake")
+        return self.exactly(end + 4)
 
 
-def read_frame(sock: socket.socket) -> tuple[bool, int, bytes, bytes]:
+def read_frame(reader: _Reader) -> tuple[bool, int, bytes, bytes]:
     """(fin, opcode, unmasked payload, the frame's bytes as received) of the next frame;
     Refused for an unmasked or oversized one."""
-    head = _receive(sock, 2)
+    _receive = reader.exactly
+    head = _receive(2)
     fin, opcode = bool(head[0] & 0x80), head[0] & 0x0F
     if head[0] & 0x70:
         raise Refused("garbage frame (reserved bits)")
@@ -73,15 +85,15 @@ def read_frame(sock: socket.socket) -> tuple[bool, int, bytes, bytes]:
     length = head[1] & 0x7F
     extended = b""
     if length == 126:
-        extended = _receive(sock, 2)
+        extended = _receive(2)
     elif length == 127:
-        extended = _receive(sock, 8)
+        extended = _receive(8)
     if extended:
         length = int.from_bytes(extended, "big")
     if length > MAX_MESSAGE:
         raise Refused("oversized frame")
-    mask = _receive(sock, 4)
-    masked = _receive(sock, length)
+    mask = _receive(4)
+    masked = _receive(length)
     payload = bytes(b ^ mask[i % 4] for i, b in enumerate(masked))
     return fin, opcode, payload, head + extended + mask + masked
 
@@ -138,6 +150,12 @@ class FrameGuard:
                 client, _address = self._listener.accept()
             except OSError:
                 return  # closed
+            with self._lock:
+                full = len(self._sockets) >= 2 * MAX_CLIENTS
+            if full:
+                self._count("too many clients")
+                _cut(client)
+                continue
             try:
                 upstream = socket.create_connection(("127.0.0.1", self.upstream_port))
             except OSError:
@@ -158,11 +176,18 @@ class FrameGuard:
                              name="foxglove-guard-out", daemon=True).start()
 
     def _from_client(self, client: socket.socket, upstream: socket.socket) -> None:
+        reader = _Reader(client)
         try:
-            upstream.sendall(read_handshake(client))
+            client.settimeout(HANDSHAKE_TIMEOUT_S)
+            try:
+                handshake = reader.handshake()
+            except TimeoutError:
+                raise Refused("no handshake") from None
+            client.settimeout(None)
+            upstream.sendall(handshake)
             parts, opcode = [], None
             while True:
-                fin, frame_opcode, payload, raw = read_frame(client)
+                fin, frame_opcode, payload, raw = read_frame(reader)
                 if frame_opcode in _CONTROL:
                     upstream.sendall(raw)
                     continue
@@ -178,8 +203,7 @@ class FrameGuard:
                     upstream.sendall(b"".join(r for _, r in parts))
                     parts, opcode = [], None
         except Refused as reason:
-            with self._lock:
-                self.refused[str(reason)] = self.refused.get(str(reason), 0) + 1
+            self._count(str(reason))
         except (EOFError, OSError):
             pass  # the client or the server went away
         self._end(client, upstream)
@@ -194,6 +218,10 @@ class FrameGuard:
         except OSError:
             pass
         self._end(client, upstream)
+
+    def _count(self, reason: str) -> None:
+        with self._lock:
+            self.refused[reason] = self.refused.get(reason, 0) + 1
 
     def _end(self, *sockets: socket.socket) -> None:
         with self._lock:

@@ -194,6 +194,25 @@ def test_a_client_sending_garbage_or_oversized_frames_is_disconnected_and_counte
     assert view.summary()["clients_disconnected"] == {reason: 1}
 
 
+def test_a_silent_or_unmasked_client_is_disconnected_and_counted(view, monkeypatch):
+    from exo_bringup import ws_guard
+
+    monkeypatch.setattr(ws_guard, "HANDSHAKE_TIMEOUT_S", 0.2)
+    with socket.create_connection(("127.0.0.1", view.port)) as silent:
+        silent.settimeout(30)
+        assert silent.recv(1) == b""  # closed by the relay
+    with socket.create_connection(("127.0.0.1", view.port)) as raw:
+        raw.settimeout(30)
+        raw.sendall(b"GET / HTTP/1.1\r\nHost: x\r\nUpgrade: websocket\r\n"
+                    b"Connection: Upgrade\r\nSec-WebSocket-Key: dGhlIHNhbXBsZSBub25jZQ==\r\n"
+                    b"Sec-WebSocket-Version: 13\r\nSec-WebSocket-Protocol: foxglove.sdk.v1"
+                    b"\r\n\r\n")
+        raw.sendall(b"\x81\x02{}")  # a text frame without the mask clients must use
+        while raw.recv(65536):
+            pass
+    assert view.guard.refused == {"no handshake": 1, "garbage frame (unmasked)": 1}
+
+
 def test_a_client_value_becomes_the_ros_type_or_is_refused_with_the_type_expected():
     assert from_client(3, 600) == 600.0 and isinstance(from_client(3, 600), float)
     assert from_client(8, [400, 40.5]) == [400.0, 40.5]

@@ -234,10 +234,10 @@ def test_the_layout_parses_and_shows_only_topics_the_server_serves():
     paths = [series["value"] for panel_id, config in panels.items()
              if panel_id.startswith("Plot!") for series in config["paths"]]
     shown = {path.split(".")[0] for path in paths}
-    shown |= set(panels["3D!leg"]["topics"])
+    shown |= set(panels["3D!leg"]["topics"]) | {panels["RawMessages!indices"]["topicPath"]}
     assert shown <= set(SERVED_TOPICS)
     assert {"/joint_states", "/exo/live/reference", "/exo/live/error", "/exo/eso",
-            "/robot_description", "/tf"} <= shown
+            "/robot_description", "/tf", "/exo/metrics"} <= shown
 
     def leaves(node):
         return [node] if isinstance(node, str) else leaves(node["first"]) + leaves(

@@ -4,7 +4,8 @@
 realtime ``exo run`` processes on ``stride_nominal`` with SM-ADRC, each pair without and
 with ``--foxglove`` in turn (which one goes first alternates from pair to pair, so that
 a drift of the machine's load falls on both), the second with one client in a process of
-its own (as Foxglove would be) subscribed to every channel and reading all it is sent.
+its own (as Foxglove would be) subscribed to every channel and to the parameters'
+updates, and reading all it is sent.
 For each pair it compares the realtime figures of metrics.json (latency p50/p99/max,
 tick gap p99, tick lateness p99, commands that missed their tick, stale-command ticks,
 achieved rate) as with/without ratios, and the CPU time of the whole run (every process
@@ -72,12 +73,20 @@ def client(port: int, out: Path) -> None:
                 channels.update({c["id"]: c["topic"] for c in json.loads(message)["channels"]})
         ws.send(json.dumps({"op": "subscribe",
                             "subscriptions": [{"id": i, "channelId": i} for i in channels]}))
+        # and to the parameters, as Foxglove's Parameters panel does
+        ws.send(json.dumps({"op": "getParameters", "parameterNames": [], "id": "all"}))
         counts = dict.fromkeys(SERVED_TOPICS, 0)
         first = None
         try:
             while True:
                 message = ws.recv()
-                if isinstance(message, bytes) and message[0] == 1:
+                if isinstance(message, str):
+                    reply = json.loads(message)
+                    if reply["op"] == "parameterValues" and reply.get("id") == "all":
+                        ws.send(json.dumps({"op": "subscribeParameterUpdates",
+                                            "parameterNames": [
+                                                p["name"] for p in reply["parameters"]]}))
+                elif message[0] == 1:
                     topic = channels[struct.unpack_from("<I", message, 1)[0]]
                     counts[topic] += 1
                     if first is None and topic == "/joint_states":

@@ -22,8 +22,10 @@ Parameters: exo_controller's ROS parameters appear to the client as
 ``exo_controller.<name>`` (``exo_controller.controller_type``,
 ``exo_controller.pd.kp``, ...). The SDK calls the listener on its own threads and
 sends nothing else to that client until it returns, so a get is answered from the
-values the orchestrator's loop keeps (refreshed every second, and pushed to the
-clients that subscribe to parameters when they change, a ``--switch`` included), and
+values the orchestrator's loop keeps (read once the controller is up, after each set,
+and every second while a client subscribes to parameter updates, to which a change, a
+``--switch`` included, is then pushed: the reads cost the controller's process, so
+only while someone watches), and
 a set is queued (:class:`ParameterRequest`) for the loop to make through the ROS
 parameter services (exo_bringup.live_view_ros), where the controller's own validation
 applies; the SDK thread waits at most PARAMETER_TIMEOUT_S for it. A refused value goes
@@ -179,11 +181,11 @@ class _Listener:
     def on_unsubscribe(self, _client, _channel) -> None:
         pass  # the SDK stops sending; nothing of ours to undo
 
-    def on_parameters_subscribe(self, _names) -> None:
-        pass  # replies and status messages go to every client anyway
+    def on_parameters_subscribe(self, names) -> None:
+        self.view.watched.update(names)
 
-    def on_parameters_unsubscribe(self, _names) -> None:
-        pass
+    def on_parameters_unsubscribe(self, names) -> None:
+        self.view.watched.difference_update(names)
 
     def on_get_parameters(self, _client, names, request_id=None):
         return self.view.current(names)
@@ -209,6 +211,7 @@ class LiveView:
         # the controller's parameters by the client's names, replaced whole by the loop
         self.parameters: dict[str, foxglove.Parameter] = {}
         self.parameters_known = threading.Event()
+        self.watched: set[str] = set()  # parameters some client subscribes to
         self._closed = False
         self.L1, self.L2, self.dt_ns = L1, L2, dt_ns
         self.channels = {topic: foxglove.Channel(topic, message_encoding="cdr",

@@ -2,7 +2,8 @@
 :class:`~exo_bringup.live_view.LiveView` once per turn of the orchestrator's loop, and
 the clients' parameter sets made through exo_controller's standard parameter
 services, as ``ros2 param`` does (the node validates; its refusal is the reply), and the
-controller's parameters read every REFRESH_S for the clients' gets.
+controller's parameters read for the clients' gets: once the controller is up, after
+each set, and every REFRESH_S while a client subscribes to parameter updates.
 
 Everything here runs on the orchestrator's loop thread: the subscriptions live on a node
 no executor spins (taken with exo_common.rclpy_private.take_all, as the recorder's), and
@@ -78,7 +79,8 @@ class LiveViewFeed:
             rclpy_private.take_all(subscription, lambda data, t=topic: deliver(t, data))
         self.view.turn()
         now = time.perf_counter()
-        if (now - self._refreshed > (STALE_S if self._refreshing else REFRESH_S)
+        due = self._types is None or self.view.watched
+        if (due and now - self._refreshed > (STALE_S if self._refreshing else REFRESH_S)
                 and self.parameters.services_are_ready()):
             self._refreshed, self._refreshing = now, True
             self.executor.create_task(self._refresh())

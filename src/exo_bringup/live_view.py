@@ -245,7 +245,11 @@ class LiveView:
 
     # -- the loop's side -----------------------------------------------------------
     def deliver(self, topic: str, data: bytes) -> None:
-        """One message taken from the graph: logged, and what derives from it."""
+        """One message taken from the graph: logged, and what derives from it. A topic
+        not served is left out (the recorder hands over every topic it records: with
+        command_interface forward_effort, the effort commands too)."""
+        if topic not in self.channels:
+            return
         stamp = _stamp_ns(data) if topic in _STAMPED or topic == "/clock" else None
         if stamp is not None and stamp > self.time_ns:
             self.time_ns = stamp

@@ -51,9 +51,11 @@ _MESSAGE_TYPES = {"/joint_states": (JointState, STATE_QOS),
 class LiveViewFeed:
     """Feeds ``view`` from raw subscriptions on ``node`` (never spun) and answers its
     parameter requests with ``parameters`` (an AsyncParameterClient of exo_controller)
-    in tasks of ``executor``."""
+    in tasks of ``executor``. The ``shared`` topics are not subscribed to: the recorder
+    hands them over (BagRecorder's ``tap``), so that each sample reaches this process
+    once."""
 
-    def __init__(self, view: LiveView, node, parameters, executor):
+    def __init__(self, view: LiveView, node, parameters, executor, shared=()):
         rclpy_private.implementation()  # drain() takes through rclpy's private API
         self.view = view
         self.node = node
@@ -66,6 +68,8 @@ class LiveViewFeed:
         self._refreshing = False
         self._subscriptions = []
         for topic, _type_name in GRAPH_TOPICS:
+            if topic in shared:
+                continue
             msg_type, qos = _MESSAGE_TYPES[topic]
             profile = QoSProfile(depth=qos.depth, reliability=qos.reliability,
                                  durability=qos.durability)

@@ -340,7 +340,8 @@ class _GraphRun:
                 self.samples, self.dt_ns, description,
                 (scenario.plant.model.params.L1, scenario.plant.model.params.L2),
                 forward_effort_topic=(None if self.command_topic == "/joint_command"
-                                      else self.command_topic))
+                                      else self.command_topic),
+                tap=self.live.deliver if self.live is not None else None)
         self.start_client = node.create_client(Trigger, "/exo_plant/start")
         self.resume_client = node.create_client(Trigger, "/exo_plant/resume")
         self.timing_client = node.create_client(Trigger, "/exo_plant/timing")
@@ -353,7 +354,8 @@ class _GraphRun:
 
             self.feed = LiveViewFeed(self.live, rclpy.create_node("exo_live_view",
                                                                   context=self.context),
-                                     self.controller_parameters, self.executor)
+                                     self.controller_parameters, self.executor,
+                                     self.recorder.topics if self.recorder is not None else ())
 
         self._wait_connected()
         connected_unix = time.time()  # a client's clock: the live view's first-frame figure

@@ -16,6 +16,7 @@ foot, exo_plant.kinematics), stamped with that sample.
 """
 from __future__ import annotations
 
+import functools
 import struct
 from pathlib import Path
 
@@ -132,11 +133,13 @@ class BagRecorder:
     """Raw subscriptions on ``node`` (not spun) written to a bag at ``path``; the run has
     ``samples`` samples, ``dt_ns`` apart, on a leg with the URDF ``robot_description`` and
     link lengths ``leg_lengths`` (L1, L2, m). With ``forward_effort_topic`` the commands
-    are recorded from there (command_interface: forward_effort) instead of /joint_command."""
+    are recorded from there (command_interface: forward_effort) instead of /joint_command.
+    ``tap(topic, data)``, when given, gets every message recorded too (the live view, which
+    then needs no subscriptions of its own for these topics)."""
 
     def __init__(self, node, path: Path, custom_data: dict[str, str], samples: int,
                  dt_ns: int, robot_description: str, leg_lengths: tuple[float, float],
-                 forward_effort_topic: str | None = None):
+                 forward_effort_topic: str | None = None, tap=None):
         if path.exists():
             raise FileExistsError(f"--bag {path}: already exists; choose a new directory")
         rclpy_private.implementation()  # drain() takes through rclpy's private API
@@ -182,6 +185,14 @@ class BagRecorder:
                 topic, subscription, connection, self.writer.write, samples, dt_ns, then,
                 topic in self.per_sample_topics,
                 effort_stamp_ns if topic == forward_effort_topic else stamp_ns))
+        self._deliveries = [
+            (c.subscription, c.write if tap is None else functools.partial(
+                _write_and_tap, c.write, tap, c.topic)) for c in self._channels]
+
+    @property
+    def topics(self) -> list[str]:
+        """The topics recorded from subscriptions."""
+        return [channel.topic for channel in self._channels]
 
     def _write_frames(self, stamp: int, data: bytes) -> None:
         """/tf for the /joint_states sample ``data`` (stamped ``stamp``), its joints matched
@@ -221,8 +232,8 @@ class BagRecorder:
     def drain(self) -> int:
         """Write every message waiting; return how many."""
         written = 0
-        for channel in self._channels:
-            written += rclpy_private.take_all(channel.subscription, channel.write)
+        for subscription, deliver in self._deliveries:
+            written += rclpy_private.take_all(subscription, deliver)
         return written
 
     def complete(self, samples: int) -> bool:
@@ -233,6 +244,11 @@ class BagRecorder:
     def close(self) -> None:
         self.drain()
         self.writer.close()
+
+
+def _write_and_tap(write, tap, topic: str, data: bytes) -> None:
+    write(data)
+    tap(topic, data)
 
 
 def _unused(_msg) -> None:

@@ -344,6 +344,8 @@ def test_a_client_gets_every_joint_state_for_a_second_and_switches_the_law(tmp_p
 
 @pytest.mark.ros
 def test_bad_clients_leave_the_run_as_it_is_without_them(tmp_path):
+    """Recorded too: the live view then takes the graph's topics from the recorder's
+    subscriptions."""
     from exo_bringup.orchestrator import RunRequest, run_graph
     from exo_sim.offline import run_offline
     from exo_sim.scenario import load_scenario
@@ -370,11 +372,13 @@ def test_bad_clients_leave_the_run_as_it_is_without_them(tmp_path):
     thread = threading.Thread(target=clients, daemon=True)
     thread.start()
     document = run_graph(RunRequest(load_scenario("paper_nominal"), "sm_adrc",
-                                    out=tmp_path, foxglove_port=port))
+                                    bag=tmp_path / "bag", out=tmp_path, foxglove_port=port))
     thread.join(30)
     assert not errors, errors
     assert document["foxglove"]["clients_disconnected"] == {
         "garbage message (not JSON)": 1, "binary message": 1, "oversized frame": 1}
+    assert document["bag_complete"]
+    assert document["foxglove"]["logged"]["/joint_states"] >= 8000  # through the recorder
     offline = run_offline(load_scenario("paper_nominal"), "sm_adrc")
     assert document["samples"] == offline.samples
     for joint in ("hip", "knee"):

@@ -115,17 +115,23 @@ def _run(duration: float, folder: Path, live: bool) -> dict:
         command += ["--foxglove", str(port)]
         watcher = subprocess.Popen([sys.executable, "-m", "exo_bench.live_view", "--client",
                                     str(port), str(folder / "client.json")])
-    process = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
-                               text=True)
-    stderr = process.stderr.read()
-    _, status, usage = os.wait4(process.pid, 0)
-    process.returncode = os.waitstatus_to_exitcode(status)
-    if process.returncode != 0:
-        raise RuntimeError(f"exo run failed ({process.returncode}): {stderr.strip()}")
+    try:
+        process = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                                   text=True)
+        stderr = process.stderr.read()
+        _, status, usage = os.wait4(process.pid, 0)  # its CPU time, its nodes' included
+        process.returncode = os.waitstatus_to_exitcode(status)
+        if process.returncode != 0:
+            raise RuntimeError(f"exo run failed ({process.returncode}): {stderr.strip()}")
+        if watcher is not None:
+            watcher.wait(timeout=60)
+    finally:
+        if watcher is not None and watcher.poll() is None:
+            watcher.kill()
+            watcher.wait()
     result = {"metrics": json.loads((folder / "metrics.json").read_text()),
               "cpu_s": usage.ru_utime + usage.ru_stime}
     if watcher is not None:
-        watcher.wait(timeout=60)
         seen = json.loads((folder / "client.json").read_text())
         connected = result["metrics"]["foxglove"]["graph_connected_unix"]
         result["first_frame_s"] = (seen["first_joint_state_unix"] - connected

@@ -54,8 +54,8 @@ from .ws_guard import FrameGuard
 NODE = "exo_controller"
 PREFIX = NODE + "."  # a controller parameter's name as the client sees it
 PARAMETER_TIMEOUT_S = 2.0  # an SDK thread waits this long for the loop's answer
-# messages queued per client (the SDK drops the oldest beyond): 2 s of every topic, so a
-# client that falls behind for a moment loses nothing
+# messages queued per client (the SDK drops the oldest beyond): over a second of every
+# topic, so a client that falls behind for a moment loses nothing
 BACKLOG = 10_000
 STOP_TIMEOUT_S = 2.0
 

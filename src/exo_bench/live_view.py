@@ -9,7 +9,10 @@ updates, and reading all it is sent.
 For each pair it compares the realtime figures of metrics.json (latency p50/p99/max,
 tick gap p99, tick lateness p99, commands that missed their tick, stale-command ticks,
 achieved rate) as with/without ratios, and the CPU time of the whole run (every process
-of it, from wait4); the goals: every ratio at most 1.2. The client gives the first
+of it, from wait4); the goal: the median ratio of each realtime figure at most 1.2 (the
+CPU time's ratio is reported beside them: the issue's goal is on the realtime figures).
+The run with --foxglove also publishes the observer's state (/exo/eso), as every
+``exo run --foxglove`` does: the pair compares what a user runs. The client gives the first
 frame: the wall time from the graph's connection (metrics.json
 foxglove.graph_connected_unix) to its first /joint_states message; the goal: at most
 1 s. It prints a table and writes the figures as JSON.
@@ -168,8 +171,11 @@ def bench(pairs: int, duration: float, say=print) -> dict:
             say(f"pair {pair + 1}/{pairs}: first frame {row['first_frame_s']} s, latency p99 "
                 f"ratio {row['figures']['latency p99 ms']['ratio']}, CPU "
                 f"{without['cpu_s']:.1f} -> {with_['cpu_s']:.1f} s")
-    medians = {label: statistics.median(r["figures"][label]["ratio"] for r in rows)
-               for label, _ in FIGURES}
+    # a figure a run did not give (None) has no ratio; it is left out of its median
+    medians = {label: statistics.median(ratios) if ratios else None
+               for label, ratios in ((label, [r["figures"][label]["ratio"] for r in rows
+                                              if r["figures"][label]["ratio"] is not None])
+                                     for label, _ in FIGURES)}
     medians["cpu"] = statistics.median(r["cpu_s"]["with"] / r["cpu_s"]["without"]
                                        for r in rows)
     first = [r["first_frame_s"] for r in rows if r["first_frame_s"] is not None]
@@ -177,7 +183,8 @@ def bench(pairs: int, duration: float, say=print) -> dict:
             "duration": duration, "pairs": rows, "median_ratios": medians,
             "ratio_goal": RATIO_GOAL, "first_frame_s_max": max(first) if first else None,
             "first_frame_goal_s": FIRST_FRAME_GOAL_S,
-            "met": {"ratios": all(v <= RATIO_GOAL for k, v in medians.items() if k != "cpu"),
+            "met": {"ratios": all(v is not None and v <= RATIO_GOAL
+                                  for k, v in medians.items() if k != "cpu"),
                     "first_frame": bool(first) and len(first) == len(rows)
                     and max(first) <= FIRST_FRAME_GOAL_S}}
 
@@ -188,7 +195,7 @@ def table(document: dict) -> str:
              f"--foxglove and one client subscribed to everything",
              f"{'figure':24} {'median with/without':>20}  goal <= {document['ratio_goal']}"]
     for label, ratio in document["median_ratios"].items():
-        lines.append(f"{label:24} {ratio:20.3f}")
+        lines.append(f"{label:24} {ratio:20.3f}" if ratio is not None else f"{label:24} {'-':>20}")
     lines.append(f"first frame after the graph connects: max {document['first_frame_s_max']} s "
                  f"(goal <= {document['first_frame_goal_s']} s)")
     lines.append(f"goals met: {document['met']}")

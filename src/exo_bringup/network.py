@@ -47,6 +47,16 @@ class Endpoint:
         return f"{self.process} {self.protocol} {host}:{self.port}"
 
 
+def is_loopback(host: str) -> bool:
+    """Whether ``host`` (an address, or the name localhost) is this host's loopback."""
+    if host == "localhost":
+        return True
+    try:
+        return ipaddress.ip_address(host).is_loopback
+    except ValueError:  # another host name
+        return False
+
+
 def _address(text: str):
     """A /proc/net address: IPv4 as one little-endian word, IPv6 as four."""
     raw = bytes.fromhex(text)
@@ -101,12 +111,12 @@ def endpoints(processes: dict[str, int]) -> list[Endpoint]:
     return sorted(found, key=lambda e: (e.process, e.protocol, e.address.packed, e.port))
 
 
-def check_host_only(found: list[Endpoint], profile, allowed_ports=frozenset()) -> str:
+def check_host_only(found: list[Endpoint], profile, opened=frozenset()) -> str:
     """One line saying where the run listens; ExposedRun (exit 2) naming the ``profile``
-    and every endpoint beyond this host, except TCP ``allowed_ports`` the user opened
-    on purpose (a viewer's server bound with --foxglove-host)."""
+    and every endpoint beyond this host, except the TCP ports ``opened`` on purpose, as
+    (process, port) pairs (the live view's server bound with --foxglove-host)."""
     exposed = [e for e in found if not e.host_only
-               and not (e.protocol == "tcp" and e.port in allowed_ports)]
+               and not (e.protocol == "tcp" and (e.process, e.port) in opened)]
     if exposed:
         processes = sorted({e.process for e in exposed})
         raise ExposedRun(f"the Fast DDS profile {profile} opens interfaces beyond this "

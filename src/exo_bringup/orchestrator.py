@@ -424,13 +424,16 @@ class _GraphRun:
         """Where every process of the run listens (this one, with the recorder, included),
         refused with ExposedRun when beyond this host (network.py)."""
         from .environment import FASTDDS_PROFILE
-        from .network import check_host_only, endpoints
+        from .network import check_host_only, endpoints, is_loopback
 
         processes = {child.name: child.process.pid for child in self.children}
         processes["exo_orchestrator"] = os.getpid()
         found = endpoints(processes)
-        # the live view's port is one the user opened (--foxglove-host says so)
-        opened = frozenset({self.live.port}) if self.live is not None else frozenset()
+        # the live view's port, when --foxglove-host binds it beyond loopback on purpose
+        opened = (frozenset({("exo_orchestrator", self.live.port)})
+                  if self.live is not None
+                  and not is_loopback(self.request.foxglove_host)
+                  else frozenset())
         summary = check_host_only(found, self.request.fastdds_profile or FASTDDS_PROFILE,
                                   opened)
         return {"summary": summary, "endpoints": [str(e) for e in found]}

@@ -40,7 +40,6 @@ class _Parser(argparse.ArgumentParser):
 
 
 DEFAULT_FOXGLOVE_PORT = 8765  # Foxglove's own default
-LOOPBACK = ("127.0.0.1", "localhost", "::1")
 
 
 def _port(text: str) -> int:
@@ -307,7 +306,9 @@ def _run(args) -> int:
                          args.rt_priority, fastdds_profile=args.fastdds_profile,
                          foxglove_port=args.foxglove, foxglove_host=host)
     if args.foxglove is not None:
-        if host not in LOOPBACK:
+        from exo_bringup.network import is_loopback
+
+        if not is_loopback(host):
             print(f"warning: --foxglove-host {host}: the Foxglove server has no "
                   f"authentication: anyone who reaches {host}:{args.foxglove} watches the "
                   "run and can set exo_controller's parameters", file=sys.stderr)

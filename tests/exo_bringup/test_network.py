@@ -14,7 +14,14 @@ from pathlib import Path
 import pytest
 
 from exo_bringup.domain import lease_domain
-from exo_bringup.network import Endpoint, ExposedRun, _address, check_host_only, endpoints
+from exo_bringup.network import (
+    Endpoint,
+    ExposedRun,
+    _address,
+    check_host_only,
+    endpoints,
+    is_loopback,
+)
 from tests.cliutil import exo
 from tests.exo_bringup.graphutil import start_exo_run
 
@@ -51,6 +58,14 @@ def _endpoint(address, protocol="udp", port=7400, process="exo_plant"):
     return Endpoint(process, protocol, ipaddress.ip_address(address), port)
 
 
+@pytest.mark.parametrize("host, loopback", [("127.0.0.1", True), ("127.0.0.2", True),
+                                            ("::1", True), ("localhost", True),
+                                            ("0.0.0.0", False), ("192.0.2.2", False),
+                                            ("exo.example", False)])
+def test_loopback_hosts_are_told_apart(host, loopback):
+    assert is_loopback(host) is loopback
+
+
 def test_loopback_and_multicast_groups_are_host_only_and_say_where():
     line = check_host_only([_endpoint("127.0.0.1"), _endpoint("239.255.0.1"),
                             _endpoint("::1", "tcp")], "fastdds.xml")
@@ -66,11 +81,14 @@ def test_a_socket_beyond_loopback_is_refused_naming_the_profile_and_the_process(
                         "user.xml")
 
 
-def test_a_tcp_port_opened_on_purpose_is_allowed_and_no_other():
-    found = [_endpoint("0.0.0.0", "tcp", 8765)]
-    assert check_host_only(found, "p.xml", allowed_ports={8765}).startswith("network: host")
-    with pytest.raises(ExposedRun):
-        check_host_only([_endpoint("0.0.0.0", "udp", 8765)], "p.xml", allowed_ports={8765})
+def test_a_tcp_port_opened_on_purpose_is_allowed_for_its_process_and_no_other():
+    opened = {("exo_orchestrator", 8765)}
+    found = [_endpoint("0.0.0.0", "tcp", 8765, "exo_orchestrator")]
+    assert check_host_only(found, "p.xml", opened).startswith("network: host")
+    for other in (_endpoint("0.0.0.0", "udp", 8765, "exo_orchestrator"),
+                  _endpoint("0.0.0.0", "tcp", 8765, "exo_plant")):
+        with pytest.raises(ExposedRun):
+            check_host_only([other], "p.xml", opened)
 
 
 # -- through real processes ------------------------------------------------------------------

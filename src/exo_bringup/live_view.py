@@ -6,17 +6,23 @@ and disconnects and counts a client that sends what the protocol does not take.
 No rclpy here: the orchestrator's loop hands this every message it takes from its raw
 subscriptions (:meth:`LiveView.deliver`, the CDR bytes as the graph carries them), and
 the channels log those bytes unchanged (message encoding ``cdr``, schema encoding
-``ros2msg``, the definitions rosbags generates). From each /joint_states sample it
+``ros2msg``, the definitions rosbags generates), /exo/reference excepted: its chunks are
+only read (their ~38 KB would fill a slow client's backlog), and /exo/live/reference
+carries the reference per sample. With command_interface forward_effort the effort
+command topic (std_msgs/msg/Float64MultiArray) is served in place of /joint_command.
+From each /joint_states sample the plant's guard accepts, within the run, it
 derives, while a client subscribes to them, /tf (the leg's frames, exo_plant.kinematics)
 and /exo/live/reference and /exo/live/error (sensor_msgs/JointState: the reference at
 that sample, and the tracking error yd - y with its rate, for plots against the
 measured position). /robot_description (the URDF) is logged again whenever a client
 subscribes to it, so a late client still gets it.
 
-Every message is logged at its sample time (a per-sample topic's own stamp, any other
-at the latest sample time seen) and the server broadcasts that time (the ``time``
-capability): the client's timeline is the run's sample time, in which the /tf stamps
-are, in lockstep and in realtime alike.
+Every message is logged at its sample time (a per-sample topic's own stamp when it lies
+within the run, any other at the latest sample time seen: that of the accepted
+/joint_states samples and of /clock, within the run, so that no stray stamp moves the
+timeline ahead) and the server broadcasts that time (the ``time`` capability): the
+client's timeline is the run's sample time, in which the /tf stamps are, in lockstep and
+in realtime alike.
 
 Parameters: exo_controller's ROS parameters appear to the client as
 ``exo_controller.<name>`` (``exo_controller.controller_type``,
@@ -27,10 +33,12 @@ and every second while a client subscribes to parameter updates, to which a chan
 ``--switch`` included, is then pushed: the reads cost the controller's process, so
 only while someone watches), and
 a set is queued (:class:`ParameterRequest`) for the loop to make through the ROS
-parameter services (exo_bringup.live_view_ros), where the controller's own validation
-applies; the SDK thread waits at most PARAMETER_TIMEOUT_S for it. A refused value goes
-back with its reason as a status message (level error), and the reply holds the
-parameter's current value.
+parameter services (exo_bringup.live_view_ros), one set in flight at a time, where the
+controller's own validation applies; only the controller's parameters that may change
+while it runs can be set (:func:`ros_name`). The SDK thread waits at most
+PARAMETER_TIMEOUT_S for it; a set not sent by then is cancelled, never made later. A
+refused value goes back with its reason as a status message (level error), and the reply
+holds the parameter's current value.
 """
 from __future__ import annotations
 
@@ -42,10 +50,17 @@ from dataclasses import dataclass, field
 import foxglove
 from foxglove.websocket import Capability
 
-from exo_common.cdr import JointStateEncoder, encode_tf_message
+from exo_common.cdr import (
+    JointStateEncoder,
+    effort_stamp_ns,
+    encode_string,
+    encode_tf_message,
+    leading_stamp_ns,
+)
 from exo_common.errors import UsageError
 from exo_common.guard import MessageGuard
 from exo_common.stamps import JOINTS
+from exo_controller.params import CONTROLLER_NODE_PARAM_SPECS
 from exo_plant.kinematics import frame_transforms
 from exo_trajectory.buffer import MalformedReference, ReferenceBuffer, reference_samples_from_cdr
 
@@ -54,12 +69,14 @@ from .ws_guard import FrameGuard
 NODE = "exo_controller"
 PREFIX = NODE + "."  # a controller parameter's name as the client sees it
 PARAMETER_TIMEOUT_S = 2.0  # an SDK thread waits this long for the loop's answer
-# messages queued per client (the SDK drops the oldest beyond): over a second of every
-# topic, so a client that falls behind for a moment loses nothing
+# messages queued per client (the SDK drops the oldest beyond): about 1.5 s of every topic
+# in realtime (~6 messages a sample at 1 kHz), a fraction of a second in lockstep; nearly
+# all per-sample messages of a few hundred bytes (/exo/reference's ~38 KB chunks are not
+# served), so a few MB per client
 BACKLOG = 10_000
 STOP_TIMEOUT_S = 2.0
 
-# (topic, type) taken from the graph and logged as they are
+# (topic, type) taken from the graph and logged as they are, /exo/reference only read
 GRAPH_TOPICS = (
     ("/joint_states", "sensor_msgs/msg/JointState"),
     ("/joint_command", "sensor_msgs/msg/JointState"),
@@ -76,8 +93,19 @@ DERIVED_TOPICS = (
     ("/exo/live/reference", "sensor_msgs/msg/JointState"),
     ("/exo/live/error", "sensor_msgs/msg/JointState"),
 )
-SERVED_TOPICS = tuple(topic for topic, _ in GRAPH_TOPICS + DERIVED_TOPICS)
-_STAMPED = {"/joint_states", "/joint_command", "/exo/eso"}  # one message per sample
+EFFORT_TYPE = "std_msgs/msg/Float64MultiArray"  # forward_effort's command topic
+_NOT_SERVED = ("/exo/reference",)
+SERVED_TOPICS = tuple(topic for topic, _ in GRAPH_TOPICS + DERIVED_TOPICS
+                      if topic not in _NOT_SERVED)  # with the commands on /joint_command
+
+
+def graph_topics(command_topic: str) -> tuple[tuple[str, str], ...]:
+    """GRAPH_TOPICS of a run whose controller commands on ``command_topic`` (an effort
+    topic, Float64MultiArray, takes /joint_command's place)."""
+    if command_topic == "/joint_command":
+        return GRAPH_TOPICS
+    return tuple((command_topic, EFFORT_TYPE) if topic == "/joint_command" else (topic, t)
+                 for topic, t in GRAPH_TOPICS)
 
 
 def schema(type_name: str) -> foxglove.Schema:
@@ -89,23 +117,6 @@ def schema(type_name: str) -> foxglove.Schema:
     return foxglove.Schema(name=type_name, encoding="ros2msg", data=text.encode())
 
 
-def string_cdr(text: str) -> bytes:
-    """std_msgs/msg/String CDR bytes (what a publisher of ``text`` sends)."""
-    data = text.encode()
-    return b"\x00\x01\x00\x00" + (len(data) + 1).to_bytes(4, "little") + data + b"\x00"
-
-
-def _stamp_ns(data: bytes) -> int | None:
-    """The leading builtin_interfaces/Time of little-endian CDR bytes, or None."""
-    if len(data) < 12 or data[1] != 1:
-        return None
-    sec = int.from_bytes(data[4:8], "little", signed=True)
-    nanosec = int.from_bytes(data[8:12], "little")
-    if sec < 0 or nanosec >= 1_000_000_000:
-        return None
-    return sec * 1_000_000_000 + nanosec
-
-
 # -- parameters: ROS values <-> the client's --------------------------------------------
 # rcl_interfaces/msg/ParameterType codes
 BOOL, INTEGER, DOUBLE, STRING = 1, 2, 3, 4
@@ -113,6 +124,10 @@ BOOL_ARRAY, INTEGER_ARRAY, DOUBLE_ARRAY, STRING_ARRAY = 6, 7, 8, 9
 _TYPE_NAMES = {BOOL: "a bool", INTEGER: "an integer", DOUBLE: "a float", STRING: "a string",
                BOOL_ARRAY: "a list of bools", INTEGER_ARRAY: "a list of integers",
                DOUBLE_ARRAY: "a list of floats", STRING_ARRAY: "a list of strings"}
+SHOWN_TYPES = frozenset(_TYPE_NAMES)  # those the client's parameters can hold
+# what a client may set: the controller's parameters that may change while it runs
+_SETTABLE = frozenset(s.name for s in CONTROLLER_NODE_PARAM_SPECS if not s.read_only)
+_FIXED = frozenset(s.name for s in CONTROLLER_NODE_PARAM_SPECS if s.read_only)
 
 
 class ParameterRefused(UsageError):
@@ -131,6 +146,19 @@ def to_client(name: str, ros_type: int, value) -> foxglove.Parameter:
     if ros_type in (BOOL_ARRAY, INTEGER_ARRAY, STRING_ARRAY):
         return foxglove.Parameter(PREFIX + name, value=list(value))
     return foxglove.Parameter(PREFIX + name, value=value)
+
+
+def ros_name(client_name: str) -> str:
+    """The controller's parameter a client may set as ``client_name``; ParameterRefused
+    saying why not (no prefix, read-only, not one of the controller's own)."""
+    if not client_name.startswith(PREFIX):
+        raise ParameterRefused(f"not a parameter of {NODE} (those are {PREFIX}<name>)")
+    name = client_name.removeprefix(PREFIX)
+    if name in _FIXED:
+        raise ParameterRefused(f"read-only: fixed once {NODE} runs")
+    if name not in _SETTABLE:
+        raise ParameterRefused(f"not settable live (not one of {NODE}'s own parameters)")
+    return name
 
 
 def _number(value) -> bool:
@@ -159,12 +187,30 @@ def from_client(ros_type: int, value):
 
 @dataclass
 class ParameterRequest:
-    """A client's set, waiting for the loop's answer: ``names`` are ROS names (no
-    prefix), ``values`` the client's values."""
+    """A client's set, waiting for the loop's answer: ``names`` are the client's names,
+    ``values`` its values. ``state`` goes queued -> sent (the loop took it) or queued ->
+    cancelled (the SDK thread gave up first), under ``lock``."""
 
     names: list[str]
     values: list
     done: threading.Event = field(default_factory=threading.Event)
+    state: str = "queued"
+    lock: threading.Lock = field(default_factory=threading.Lock)
+
+    def send(self) -> bool:
+        """The loop takes it; False when it was cancelled (then it is dropped)."""
+        with self.lock:
+            if self.state == "cancelled":
+                return False
+            self.state = "sent"
+            return True
+
+    def cancel(self) -> bool:
+        """The SDK thread gives up on it; False when the loop has already sent it."""
+        with self.lock:
+            if self.state == "queued":
+                self.state = "cancelled"
+            return self.state == "cancelled"
 
 
 class _Listener:
@@ -191,8 +237,8 @@ class _Listener:
         return self.view.current(names)
 
     def on_set_parameters(self, _client, parameters, request_id=None):
-        names = [p.name.removeprefix(PREFIX) for p in parameters]
-        self.view.ask(ParameterRequest(names, [p.get_value() for p in parameters]))
+        self.view.ask(ParameterRequest([p.name for p in parameters],
+                                       [p.get_value() for p in parameters]))
         return self.view.current([p.name for p in parameters])
 
 
@@ -200,10 +246,11 @@ class LiveView:
     """The Foxglove server of one run and its channels; fed from the orchestrator's loop.
 
     ``robot_description``: the URDF; ``L1``, ``L2``: the leg's link lengths (m) for /tf;
-    ``dt_ns``: the sample period."""
+    ``dt_ns``: the sample period; ``samples``: the run's sample count (no sample time
+    beyond it is taken); ``command_topic``: where the controller's commands go."""
 
     def __init__(self, host: str, port: int, robot_description: str, L1: float, L2: float,
-                 dt_ns: int):
+                 dt_ns: int, samples: int, command_topic: str = "/joint_command"):
         self.context = foxglove.Context()
         self.description_wanted = threading.Event()
         self.requests: queue.Queue[ParameterRequest] = queue.Queue()
@@ -214,18 +261,27 @@ class LiveView:
         self.watched: set[str] = set()  # parameters some client subscribes to
         self._closed = False
         self.L1, self.L2, self.dt_ns = L1, L2, dt_ns
+        self.samples, self._end_ns = samples, samples * dt_ns
+        self.graph_topics = graph_topics(command_topic)
         self.channels = {topic: foxglove.Channel(topic, message_encoding="cdr",
                                                  schema=schema(type_name),
                                                  context=self.context)
-                         for topic, type_name in GRAPH_TOPICS + DERIVED_TOPICS}
-        self._description = string_cdr(robot_description)
+                         for topic, type_name in self.graph_topics + DERIVED_TOPICS
+                         if topic not in _NOT_SERVED}
+        # a per-sample topic's stamp reader (the log time), /clock's too
+        self._stamps = {command_topic: (leading_stamp_ns if command_topic == "/joint_command"
+                                        else effort_stamp_ns),
+                        "/exo/eso": leading_stamp_ns, "/clock": leading_stamp_ns}
+        self._description = encode_string(robot_description)
         self._reference = ReferenceBuffer()
         self._joint_state = JointStateEncoder(JOINTS)
         self._guard = MessageGuard(dt_ns, need_position=True, need_effort=False)
         self.time_ns = 0  # the latest sample time seen
         self._broadcast_ns = -1
         self.logged = dict.fromkeys(self.channels, 0)
-        self.malformed = 0  # /joint_states or /exo/reference bytes nothing was derived from
+        # /joint_states or /exo/reference bytes nothing was derived from (refused, or their
+        # time outside the run)
+        self.malformed = 0
         self.server = foxglove.start_server(
             name="exo-adrc", host="127.0.0.1", port=0, context=self.context,
             capabilities=[Capability.Parameters, Capability.Time],
@@ -246,23 +302,28 @@ class LiveView:
     # -- the loop's side -----------------------------------------------------------
     def deliver(self, topic: str, data: bytes) -> None:
         """One message taken from the graph: logged, and what derives from it. A topic
-        not served is left out (the recorder hands over every topic it records: with
-        command_interface forward_effort, the effort commands too)."""
-        if topic not in self.channels:
-            return
-        stamp = _stamp_ns(data) if topic in _STAMPED or topic == "/clock" else None
-        if stamp is not None and stamp > self.time_ns:
-            self.time_ns = stamp
-        self._log(topic, data, stamp if topic in _STAMPED else None)
-        if topic == "/joint_states" and stamp is not None:
-            index = (stamp + self.dt_ns // 2) // self.dt_ns
-            self._reference.discard_before(index)  # past samples are never shown again
-            self._derive(data, index)
-        elif topic == "/exo/reference":
+        not served is left out. Anyone on the domain may publish, so a stamp counts only
+        within the run, a /joint_states sample only once the plant's guard accepts it."""
+        if topic == "/exo/reference":
             try:
                 self._reference.add(*reference_samples_from_cdr(data, self.dt_ns))
             except MalformedReference:
                 self.malformed += 1
+            return
+        if topic == "/joint_states":
+            self._sample(data)
+            return
+        if topic not in self.channels:
+            return
+        read = self._stamps.get(topic)
+        stamp = None if read is None else read(data)
+        if stamp is not None and stamp > self._end_ns:
+            stamp = None
+        if topic == "/clock":
+            if stamp is not None and stamp > self.time_ns:
+                self.time_ns = stamp
+            stamp = None  # logged at the latest sample time, as the unstamped topics
+        self._log(topic, data, stamp)
 
     def turn(self) -> None:
         """Once per loop: the URDF to a client that has just subscribed, the time."""
@@ -332,35 +393,50 @@ class LiveView:
 
     def ask(self, request: ParameterRequest) -> None:
         """Queue ``request`` for the loop and wait until it has been made (an SDK
-        thread); a request the controller has not answered in time is told as such."""
+        thread). One the loop has not sent in time is cancelled, and the client told
+        nothing was set; one sent is waited for once more (the loop gives up on a set
+        unanswered after live_view_ros.STALE_S)."""
         if self._closed:
             return
         self.requests.put(request)
-        if not request.done.wait(PARAMETER_TIMEOUT_S):
-            # told by the loop: the SDK deadlocks when its server is called from here
-            self._statuses.put(f"no answer from {NODE} within {PARAMETER_TIMEOUT_S:g} s to "
-                               f"setting {', '.join(PREFIX + n for n in request.names)}")
+        if request.done.wait(PARAMETER_TIMEOUT_S):
+            return
+        names = ", ".join(request.names)
+        # told by the loop: the SDK deadlocks when its server is called from here
+        if request.cancel():
+            self._statuses.put(f"{NODE} busy for {PARAMETER_TIMEOUT_S:g} s: {names} not set")
+        elif not request.done.wait(PARAMETER_TIMEOUT_S):
+            self._statuses.put(f"no answer from {NODE} within {2 * PARAMETER_TIMEOUT_S:g} s "
+                               f"to setting {names}: it may yet apply")
 
     # -- inside ----------------------------------------------------------------------
     def _log(self, topic: str, data: bytes, stamp: int | None = None) -> None:
         self.channels[topic].log(data, log_time=self.time_ns if stamp is None else stamp)
         self.logged[topic] += 1
 
-    def _derive(self, data: bytes, index: int) -> None:
+    def _sample(self, data: bytes) -> None:
+        """A /joint_states message: its time and what derives from it only when the
+        plant's guard accepts it (joints by name, finite) at a sample of the run."""
+        sample = self._guard.read(data)
+        stamp = leading_stamp_ns(data)
+        if sample is None or stamp is None or not 0 <= sample[0] <= self.samples:
+            self.malformed += 1
+            self._log("/joint_states", data)
+            return
+        index, position, velocity, _effort = sample
+        if stamp > self.time_ns:
+            self.time_ns = stamp
+        self._log("/joint_states", data, stamp)
+        self._reference.discard_before(index)  # past samples are never shown again
+        self._derive(stamp, index, position, velocity)
+
+    def _derive(self, stamp: int, index: int, position, velocity) -> None:
         channels = self.channels
         tf = channels["/tf"].has_sinks()
         tracking = (channels["/exo/live/reference"].has_sinks()
                     or channels["/exo/live/error"].has_sinks())
         if not (tf or tracking):
             return
-        # joints by name, and nothing from a sample the plant's guard would refuse (anyone
-        # on the domain may publish one), as the recorder's /tf
-        sample = self._guard.read(data)
-        if sample is None:
-            self.malformed += 1
-            return
-        _index, position, velocity, _effort = sample
-        stamp = _stamp_ns(data)
         sec, nanosec = divmod(stamp, 1_000_000_000)
         if tf:
             self._log("/tf", encode_tf_message(

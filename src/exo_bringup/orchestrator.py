@@ -201,7 +201,8 @@ class _GraphRun:
         self.lease = lease_domain()
         try:
             if request.foxglove_port is not None:
-                self.live = _live_view(request, self.dt_ns)  # a port in use: before any node
+                # a port in use: before any node
+                self.live = _live_view(request, self.dt_ns, self.samples, self.command_topic)
             out = request.out
             (out / "logs").mkdir(parents=True, exist_ok=True)
             run_file = out / "run_parameters.yaml"
@@ -602,15 +603,17 @@ class _GraphRun:
         return finished or time.perf_counter(), summary, [e for g in groups for e in g]
 
 
-def _live_view(request: RunRequest, dt_ns: int):
-    """The Foxglove server of ``request``'s run, serving its leg."""
+def _live_view(request: RunRequest, dt_ns: int, samples: int, command_topic: str):
+    """The Foxglove server of ``request``'s run (``samples`` long, its commands on
+    ``command_topic``), serving its leg."""
     from exo_sim.robot import scenario_robot_description
 
     from .live_view import LiveView
 
     model = request.scenario.plant.model.params
     return LiveView(request.foxglove_host, request.foxglove_port,
-                    scenario_robot_description(request.scenario), model.L1, model.L2, dt_ns)
+                    scenario_robot_description(request.scenario), model.L1, model.L2, dt_ns,
+                    samples, command_topic)
 
 
 def run_graph(request: RunRequest, progress=None) -> dict:

@@ -17,7 +17,6 @@ foot, exo_plant.kinematics), stamped with that sample.
 from __future__ import annotations
 
 import functools
-import struct
 from pathlib import Path
 
 from diagnostic_msgs.msg import DiagnosticArray
@@ -38,7 +37,12 @@ from std_msgs.msg import Float64MultiArray
 from trajectory_msgs.msg import JointTrajectory
 
 from exo_common import rclpy_private
-from exo_common.cdr import CdrError, decode_effort_command, encode_tf_message
+from exo_common.cdr import (
+    effort_stamp_ns,
+    encode_string,
+    encode_tf_message,
+    leading_stamp_ns,
+)
 from exo_common.guard import MessageGuard
 from exo_common.ros import (
     CLOCK_QOS,
@@ -53,9 +57,11 @@ from exo_plant.kinematics import frame_transforms
 # Each topic's QoS, with a history of 20 s at 1 kHz: the recorder drains from the
 # orchestrator's loop, which two busy cores can hold up for a moment.
 _DEPTH = 20_000
+# drained in this order: /exo/reference before /joint_states, so that the live view (tap)
+# has a sample's reference chunk when the sample arrives in the same drain
 TOPICS = (
-    ("/joint_states", JointState, "sensor_msgs/msg/JointState", STATE_QOS),
     ("/exo/reference", JointTrajectory, "trajectory_msgs/msg/JointTrajectory", REFERENCE_QOS),
+    ("/joint_states", JointState, "sensor_msgs/msg/JointState", STATE_QOS),
     ("/joint_command", JointState, "sensor_msgs/msg/JointState", COMMAND_QOS),
     ("/exo/metrics", DiagnosticArray, "diagnostic_msgs/msg/DiagnosticArray", REPORT_QOS),
     ("/clock", Clock, "rosgraph_msgs/msg/Clock", CLOCK_QOS),
@@ -67,34 +73,13 @@ DERIVED_TOPICS = ("/robot_description", "/tf")  # written by the recorder itself
 _DESCRIPTION_QOS = Qos(QosHistory.KEEP_LAST, 1, QosReliability.RELIABLE,
                        QosDurability.TRANSIENT_LOCAL, QosTime(0, 0), QosTime(0, 0),
                        QosLiveliness.AUTOMATIC, QosTime(0, 0), False)
-_STAMP = struct.Struct("<iI")  # after the 4-byte CDR encapsulation header (little endian)
-
-
-def stamp_ns(data: bytes) -> int | None:
-    """The leading builtin_interfaces/Time of a CDR message, in nanoseconds; None when
-    the bytes are too short, not little-endian CDR, or hold no valid time at or after
-    zero (a bag's log time cannot be negative)."""
-    if len(data) < 4 + _STAMP.size or data[1] != 1:
-        return None
-    sec, nanosec = _STAMP.unpack_from(data, 4)
-    if sec < 0 or nanosec >= 1_000_000_000:
-        return None
-    return sec * 1_000_000_000 + nanosec
-
-
-def effort_stamp_ns(data: bytes) -> int | None:
-    """The stamp of a forward_effort command, in nanoseconds; None as :func:`stamp_ns`."""
-    try:
-        return decode_effort_command(data)[0]
-    except CdrError:
-        return None
 
 
 class _Channel:
     """One recorded topic: its raw subscription, its connection in the bag, its counts."""
 
     def __init__(self, topic: str, subscription, connection, write, samples: int,
-                 dt_ns: int, then=None, per_sample: bool = False, stamp=stamp_ns):
+                 dt_ns: int, then=None, per_sample: bool = False, stamp=leading_stamp_ns):
         self.topic = topic
         self._stamp = stamp
         self.subscription = subscription
@@ -154,10 +139,7 @@ class BagRecorder:
         description = self.writer.add_connection(
             "/robot_description", "std_msgs/msg/String", typestore=typestore,
             offered_qos_profiles=[_DESCRIPTION_QOS])
-        string = typestore.types["std_msgs/msg/String"]
-        self.writer.write(description, 0,
-                          bytes(typestore.serialize_cdr(string(data=robot_description),
-                                                        "std_msgs/msg/String")))
+        self.writer.write(description, 0, encode_string(robot_description))
         self._tf = self.writer.add_connection("/tf", "tf2_msgs/msg/TFMessage",
                                               typestore=typestore)
         self._leg_lengths = leg_lengths
@@ -184,7 +166,7 @@ class BagRecorder:
             self._channels.append(_Channel(
                 topic, subscription, connection, self.writer.write, samples, dt_ns, then,
                 topic in self.per_sample_topics,
-                effort_stamp_ns if topic == forward_effort_topic else stamp_ns))
+                effort_stamp_ns if topic == forward_effort_topic else leading_stamp_ns))
         self._deliveries = [
             (c.subscription, c.write if tap is None else functools.partial(
                 _write_and_tap, c.write, tap, c.topic)) for c in self._channels]

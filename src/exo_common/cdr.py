@@ -57,6 +57,25 @@ def _string(buf: bytearray, text: bytes) -> None:
     buf += b"\x00"
 
 
+def leading_stamp_ns(data: bytes) -> int | None:
+    """The leading builtin_interfaces/Time of a CDR message (a header's stamp, a Clock's
+    time), in nanoseconds; None when the bytes are too short, not little-endian CDR, or
+    hold no valid time at or after zero (a bag's log time cannot be negative)."""
+    if len(data) < 4 + _STAMP.size or data[1] != 1:
+        return None
+    sec, nanosec = _STAMP.unpack_from(data, 4)
+    if sec < 0 or nanosec >= 1_000_000_000:
+        return None
+    return sec * 1_000_000_000 + nanosec
+
+
+def encode_string(text: str) -> bytes:
+    """std_msgs/msg/String CDR bytes (what a publisher of ``text`` sends)."""
+    buf = bytearray(_ENCAPSULATION)
+    _string(buf, text.encode())
+    return bytes(buf)
+
+
 def _doubles(buf: bytearray, values) -> None:
     buf += b"\x00" * _pad(len(buf) - 4, 4)
     buf += _U32.pack(len(values))
@@ -201,6 +220,15 @@ def decode_effort_command(data: bytes) -> tuple[int | None, tuple]:
                 raise CdrError(f"stamp_ns past 2^63 - 1 ns: {digits[:24]}...")
             return int(digits), values
     return None, values
+
+
+def effort_stamp_ns(data: bytes) -> int | None:
+    """The stamp of a forward_effort command, in nanoseconds; None when it has none or
+    the bytes are no Float64MultiArray (as :func:`leading_stamp_ns`)."""
+    try:
+        return decode_effort_command(data)[0]
+    except CdrError:
+        return None
 
 
 class Time(NamedTuple):

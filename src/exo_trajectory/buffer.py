@@ -36,8 +36,13 @@ class ReferenceBuffer:
     def discard_before(self, index: int) -> None:
         """Forget samples before ``index`` (they will not be asked for again)."""
         samples = self._samples
-        for old in range(self._lowest, index):
-            samples.pop(old, None)
+        if index - self._lowest > len(samples):
+            # a jump wider than what is held (a far stamp): one pass over the samples,
+            # never one step per index skipped
+            self._samples = {k: v for k, v in samples.items() if k >= index}
+        else:
+            for old in range(self._lowest, index):
+                samples.pop(old, None)
         self._lowest = max(self._lowest, index)
 
     def __len__(self) -> int:

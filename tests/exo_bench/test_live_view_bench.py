@@ -11,7 +11,7 @@ from exo_common.cdr import JointStateEncoder
 
 
 def test_the_client_subscribes_to_everything_and_times_its_first_joint_state(tmp_path):
-    view = LiveView("127.0.0.1", 0, "<robot/>", 0.54, 0.48, 1_000_000)
+    view = LiveView("127.0.0.1", 0, "<robot/>", 0.54, 0.48, 1_000_000, 1000)
     view.update_parameters({})  # what the loop does once the controller is up
     out = tmp_path / "client.json"
     thread = threading.Thread(target=bench.client, args=(view.port, out), daemon=True)

@@ -2,6 +2,7 @@
 the Foxglove WebSocket protocol (subprotocol foxglove.sdk.v1)."""
 import contextlib
 import json
+import math
 import signal
 import socket
 import struct
@@ -9,19 +10,34 @@ import subprocess
 import sys
 import threading
 import time
+from types import SimpleNamespace
 
 import pytest
 from websockets.exceptions import ConnectionClosed
 from websockets.sync.client import connect
 
-from exo_bringup.live_view import SERVED_TOPICS, LiveView, ParameterRefused, from_client, string_cdr
+from exo_bringup.live_view import (
+    SERVED_TOPICS,
+    LiveView,
+    ParameterRefused,
+    ParameterRequest,
+    from_client,
+    ros_name,
+)
 from exo_cli.main import main
-from exo_common.cdr import JointStateEncoder, decode_joint_state, encode_tf_message
+from exo_common.cdr import (
+    EffortCommandEncoder,
+    JointStateEncoder,
+    decode_joint_state,
+    encode_string,
+    encode_tf_message,
+)
 from exo_common.data import config_dir
 from exo_plant.kinematics import frame_transforms
 
 SUBPROTOCOL = "foxglove.sdk.v1"
 DT_NS = 1_000_000
+SAMPLES = 1000  # the run the view fixture serves: 1 s
 
 
 def _free_port() -> int:
@@ -31,10 +47,10 @@ def _free_port() -> int:
 
 
 class Client:
-    """A Foxglove WebSocket client: the channels the server advertises, subscriptions,
-    message data (binary opcode 1) and the JSON ops."""
+    """A Foxglove WebSocket client: the channels the server advertises (``served``),
+    subscriptions, message data (binary opcode 1) and the JSON ops."""
 
-    def __init__(self, port: int, timeout: float = 60.0):
+    def __init__(self, port: int, timeout: float = 60.0, served=SERVED_TOPICS):
         deadline = time.monotonic() + timeout
         self._held = contextlib.ExitStack()
         while True:  # the server may not be up yet
@@ -49,7 +65,7 @@ class Client:
                 time.sleep(0.1)
         self.info = json.loads(self.ws.recv(timeout=10))
         self.channels = {}  # topic: advertised channel
-        while set(self.channels) != set(SERVED_TOPICS):
+        while set(self.channels) != set(served):
             message = self.ws.recv(timeout=10)
             if isinstance(message, str) and json.loads(message)["op"] == "advertise":
                 for channel in json.loads(message)["channels"]:
@@ -100,9 +116,17 @@ def _stamp_ns(payload: bytes) -> int:
 
 @pytest.fixture
 def view():
-    live = LiveView("127.0.0.1", 0, "<robot name='leg'/>", 0.54, 0.48, DT_NS)
+    live = LiveView("127.0.0.1", 0, "<robot name='leg'/>", 0.54, 0.48, DT_NS, SAMPLES)
     yield live
     live.close()
+
+
+def _subscribed(view, *topics, timeout: float = 10.0) -> None:
+    """Until the client's subscriptions have reached the server."""
+    deadline = time.monotonic() + timeout
+    while not all(view.channels[topic].has_sinks() for topic in topics):
+        assert time.monotonic() < deadline, f"no subscriber to {topics} after {timeout} s"
+        time.sleep(0.01)
 
 
 def _turning(view):
@@ -131,7 +155,8 @@ def test_a_client_sees_every_topic_as_ros2_cdr_and_a_late_one_still_gets_the_urd
     stop = _turning(view)
     try:
         client.subscribe("/robot_description")  # long after the URDF was first logged
-        assert client.until(_data_on("/robot_description")) == string_cdr("<robot name='leg'/>")
+        assert client.until(_data_on("/robot_description")) == encode_string(
+            "<robot name='leg'/>")
     finally:
         stop.set()
         client.close()
@@ -150,7 +175,7 @@ def test_tf_reference_and_error_come_from_each_joint_state(view):
     client = Client(view.port)
     try:
         client.subscribe("/tf", "/exo/live/reference", "/exo/live/error")
-        time.sleep(0.5)  # the subscription reaches the server
+        _subscribed(view, "/tf", "/exo/live/reference", "/exo/live/error")
         view.deliver("/exo/reference", serialize_message(chunk))
         state = JointStateEncoder().encode(0, 2 * DT_NS, (0.15, -0.35), (0.5, -1.0), (1.0, 2.0))
         view.deliver("/joint_states", state)
@@ -185,7 +210,7 @@ def test_a_client_sending_garbage_or_oversized_frames_is_disconnected_and_counte
             while True:
                 bad.ws.recv(timeout=10)
         assert view.guard.refused == {reason: 1}
-        time.sleep(0.2)  # the subscription reaches the server
+        _subscribed(view, "/joint_states")
         sample = JointStateEncoder().encode(0, DT_NS, (0.1, 0.2), (0.0, 0.0), (1.0, 2.0))
         view.deliver("/joint_states", sample)
         assert good.until(_data_on("/joint_states")) == sample  # the other one is served
@@ -224,6 +249,209 @@ def test_a_client_value_becomes_the_ros_type_or_is_refused_with_the_type_expecte
                                       (2, 1.5, "an integer"), (4, 3, "a string")]:
         with pytest.raises(ParameterRefused, match=f"expected {expected}, got"):
             from_client(ros_type, value)
+
+
+def _chunk_cdr(count: int = 4) -> bytes:
+    """/exo/reference bytes of samples 0..count-1: hip 0.1 k, knee -0.2 k, rates 1, -2."""
+    from rclpy.serialization import serialize_message
+    from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+
+    chunk = JointTrajectory(joint_names=["hip", "knee"], points=[
+        JointTrajectoryPoint(positions=[0.1 * k, -0.2 * k], velocities=[1.0, -2.0],
+                             accelerations=[0.0, 0.0])
+        for k in range(count)])
+    for k, point in enumerate(chunk.points):
+        point.time_from_start.nanosec = k * DT_NS
+    return serialize_message(chunk)
+
+
+def test_a_joint_state_refused_or_beyond_the_run_is_passed_on_derives_nothing_and_is_prompt(
+        view):
+    """A stamp of 2^31 - 1 s used to hold the loop for ~2e12 steps of the reference
+    buffer; nor does any stray stamp move the timeline."""
+    client = Client(view.port)
+    derived = ("/tf", "/exo/live/reference", "/exo/live/error")
+    try:
+        client.subscribe(*derived)
+        _subscribed(view, *derived)
+        view.deliver("/exo/reference", _chunk_cdr())
+        state = JointStateEncoder()
+        far = (2**31 - 1, 0)
+        refused = [state.encode(*far, (0.1, 0.2), (0.0, 0.0)),
+                   state.encode(0, 2 * DT_NS, (math.nan, 0.2), (0.0, 0.0)),
+                   JointStateEncoder(("a", "b")).encode(0, 2 * DT_NS, (0.1, 0.2)),
+                   state.encode(0, 2 * DT_NS, (0.1, 0.2))[:20],  # malformed CDR
+                   state.encode(0, (SAMPLES + 1) * DT_NS, (0.1, 0.2))]  # after the run
+        started = time.perf_counter()
+        for data in refused:
+            view.deliver("/joint_states", data)
+        view.deliver("/clock", b"\x00\x01\x00\x00" + struct.pack("<iI", *far))
+        view.deliver("/joint_command", state.encode(*far, (), (), (1.0, 2.0)))
+        view.deliver("/exo/eso", state.encode(*far, (0.0, 0.0), (0.0, 0.0), (0.0, 0.0)))
+        assert time.perf_counter() - started < 0.5
+        assert (view.malformed, view.time_ns) == (len(refused), 0)
+        assert [view.logged[t] for t in derived] == [0, 0, 0]
+        assert view.logged["/joint_states"] == len(refused)  # passed on as the graph has them
+        # the reference is still there for the next good sample
+        view.deliver("/joint_states", state.encode(0, 2 * DT_NS, (0.15, -0.35), (0.5, -1.0)))
+        assert view.time_ns == 2 * DT_NS
+        assert [view.logged[t] for t in derived] == [1, 1, 1]
+    finally:
+        client.close()
+
+
+def test_only_the_controllers_parameters_that_change_live_can_be_set():
+    assert ros_name("exo_controller.pd.kp") == "pd.kp"
+    assert ros_name("exo_controller.controller_type") == "controller_type"
+    for name, reason in [("use_sim_time", "not a parameter of exo_controller"),
+                         ("exo_controller.use_sim_time", "not settable live"),
+                         ("exo_controller.nothing", "not settable live"),
+                         ("exo_controller.dt", "read-only"),
+                         ("exo_controller.command_interface", "read-only")]:
+        with pytest.raises(ParameterRefused, match=reason):
+            ros_name(name)
+
+
+def test_a_set_not_sent_in_time_is_cancelled_and_never_made(view, monkeypatch):
+    from exo_bringup import live_view
+
+    monkeypatch.setattr(live_view, "PARAMETER_TIMEOUT_S", 0.05)
+    request = ParameterRequest(["exo_controller.pd.kp"], [[1.0, 1.0]])
+    view.ask(request)  # no loop takes it
+    assert request.state == "cancelled"
+    assert view.pending() == [request] and not request.send()
+    sent = ParameterRequest(["exo_controller.pd.kp"], [[1.0, 1.0]])
+    assert sent.send() and not sent.cancel()  # the loop took it first
+
+
+def test_with_forward_effort_the_effort_commands_are_served_in_place_of_joint_command():
+    topic = "/effort_controller/commands"
+    live = LiveView("127.0.0.1", 0, "<robot/>", 0.54, 0.48, DT_NS, SAMPLES, topic)
+    served = [topic if t == "/joint_command" else t for t in SERVED_TOPICS]
+    client = Client(live.port, served=served)
+    try:
+        assert client.channels[topic]["schemaName"] == "std_msgs/msg/Float64MultiArray"
+        client.subscribe(topic)
+        _subscribed(live, topic)
+        command = EffortCommandEncoder().encode(0, 3 * DT_NS, (1.0, -2.0))
+        live.deliver(topic, command)
+        assert client.until(_data_on(topic)) == command
+    finally:
+        client.close()
+        live.close()
+
+
+class _Yield:
+    def __await__(self):
+        yield  # the task is suspended until the executor sends to it again
+
+
+class _Executor:
+    """rclpy's executor, as far as the feed's tasks need one: each send runs a task to its
+    next suspension; an exception out of a task fails the test, as it would end spin()."""
+
+    def __init__(self):
+        self.tasks = []
+
+    def create_task(self, coroutine):
+        self.tasks.append(coroutine)
+
+    def run(self):
+        for task in list(self.tasks):
+            try:
+                task.send(None)
+            except StopIteration:
+                self.tasks.remove(task)
+
+
+class _ControllerParameters:
+    """exo_controller's parameter services: an AsyncParameterClient's calls."""
+
+    def __init__(self):
+        from rcl_interfaces.msg import ParameterValue
+
+        self.values = {"pd.kp": ParameterValue(type=8, double_array_value=[1600.0, 1600.0]),
+                       "controller_type": ParameterValue(type=4, string_value="sm_adrc"),
+                       "dt": ParameterValue(type=3, double_value=0.001),
+                       "use_sim_time": ParameterValue(type=1, bool_value=False),
+                       "blob": ParameterValue(type=5, byte_array_value=[b"x"])}
+        self.sets = []
+        self.failure = None
+        self.hold = False  # a set waits for the executor's next turn
+
+    def services_are_ready(self):
+        return True
+
+    async def list_parameters(self):
+        return SimpleNamespace(result=SimpleNamespace(names=list(self.values)))
+
+    async def get_parameters(self, names):
+        if self.failure is not None:
+            raise self.failure
+        return SimpleNamespace(values=[self.values[name] for name in names])
+
+    async def set_parameters(self, parameters):
+        from rcl_interfaces.msg import SetParametersResult
+
+        self.sets.append(parameters)
+        if self.hold:
+            await _Yield()
+        return SimpleNamespace(results=[SetParametersResult(successful=True)
+                                        for _ in parameters])
+
+
+@pytest.mark.ros
+def test_the_feed_makes_one_set_at_a_time_refuses_what_is_not_settable_and_survives_errors(
+        view):
+    from rclpy.parameter import Parameter
+
+    from exo_bringup.live_view_ros import LiveViewFeed
+
+    controller, executor = _ControllerParameters(), _Executor()
+    feed = LiveViewFeed(view, None, controller, executor,
+                        shared=[topic for topic, _ in view.graph_topics])
+    feed.drain()
+    executor.run()
+    assert view.parameters["exo_controller.controller_type"].get_value() == "sm_adrc"
+    assert "exo_controller.blob" not in view.parameters  # a type the client cannot hold
+
+    controller.hold = True
+    first = ParameterRequest(["exo_controller.pd.kp"], [[400, 40]])
+    view.requests.put(first)
+    feed.drain()
+    executor.run()  # sent; the answer pending
+    later = [ParameterRequest(["exo_controller.pd.kp", "use_sim_time"], [[], True]),
+             ParameterRequest(["exo_controller.use_sim_time", "exo_controller.dt",
+                               "exo_controller.pd.kp"], [True, 0.002, [500.0, 50.0]])]
+    cancelled = ParameterRequest(["exo_controller.controller_type"], ["pid"])
+    cancelled.cancel()
+    for request in [*later, cancelled]:
+        view.requests.put(request)
+    feed.drain()
+    assert len(controller.sets) == 1 and len(executor.tasks) == 1  # behind the first
+    executor.run()
+    assert first.done.is_set() and not executor.tasks
+    feed.drain()  # the later ones merged into one set, the cancelled one dropped
+    executor.run()
+    executor.run()
+    assert len(controller.sets) == 2 and all(r.done.is_set() for r in later)
+    (kp,) = controller.sets[1]
+    assert (kp.name, kp.type_, kp.value) == ("pd.kp", Parameter.Type.DOUBLE_ARRAY,
+                                             [500.0, 50.0])
+    assert (feed.accepted, feed.refused) == (2, 3)  # use_sim_time twice, dt
+
+    controller.failure = RuntimeError("service gone")
+    view.watched.add("exo_controller.pd.kp")
+    feed._refreshed = -math.inf
+    feed.drain()
+    executor.run()  # nothing raised out of the task
+    failing = ParameterRequest(["exo_controller.pd.kp"], [[1.0, 1.0]])
+    view.requests.put(failing)
+    feed.drain()
+    executor.run()
+    executor.run()
+    assert failing.done.is_set() and feed.failed == 2
+    assert feed.summary()["parameter_requests_failed"] == 2
 
 
 def test_the_layout_parses_and_shows_only_topics_the_server_serves():
@@ -300,7 +528,9 @@ def test_a_client_gets_every_joint_state_for_a_second_and_switches_the_law(tmp_p
         preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     try:
         client = Client(port)
-        client.subscribe(*SERVED_TOPICS)
+        # /joint_states alone for the gaps: with every topic, a client lagging on a
+        # loaded machine loses the oldest of ~6 messages a sample at several kHz
+        client.subscribe("/joint_states")
         first = _stamp_ns(client.until(_data_on("/joint_states"), timeout=90))
         stamps, end = [first], time.monotonic() + 1.0
         while time.monotonic() < end:
@@ -308,6 +538,7 @@ def test_a_client_gets_every_joint_state_for_a_second_and_switches_the_law(tmp_p
         assert len(stamps) > 1
         gaps = [b - a for a, b in zip(stamps, stamps[1:], strict=False)]
         assert gaps == [DT_NS] * len(gaps)  # every sample, none twice
+        client.subscribe("/diagnostics")  # in before the reply to the get below
 
         def reply(request_id):
             def accept(message):
@@ -371,15 +602,19 @@ def test_bad_clients_leave_the_run_as_it_is_without_them(tmp_path):
 
     thread = threading.Thread(target=clients, daemon=True)
     thread.start()
+    # long enough (lockstep, a few kHz) to outlast the clients' handshakes on a busy machine
+    duration = 40.0
     document = run_graph(RunRequest(load_scenario("paper_nominal"), "sm_adrc",
-                                    bag=tmp_path / "bag", out=tmp_path, foxglove_port=port))
+                                    duration=duration, bag=tmp_path / "bag", out=tmp_path,
+                                    foxglove_port=port))
     thread.join(30)
     assert not errors, errors
     assert document["foxglove"]["clients_disconnected"] == {
         "garbage message (not JSON)": 1, "binary message": 1, "oversized frame": 1}
     assert document["bag_complete"]
-    assert document["foxglove"]["logged"]["/joint_states"] >= 8000  # through the recorder
-    offline = run_offline(load_scenario("paper_nominal"), "sm_adrc")
+    # through the recorder
+    assert document["foxglove"]["logged"]["/joint_states"] >= document["samples"]
+    offline = run_offline(load_scenario("paper_nominal"), "sm_adrc", duration)
     assert document["samples"] == offline.samples
     for joint in ("hip", "knee"):
         for index, value in offline.joints[joint].items():

@@ -6,8 +6,7 @@ import pytest
 from rclpy.serialization import deserialize_message, serialize_message
 from sensor_msgs.msg import JointState
 
-from exo_bringup.recorder import stamp_ns
-from exo_common.cdr import CdrError, JointStateEncoder, decode_joint_state
+from exo_common.cdr import CdrError, JointStateEncoder, decode_joint_state, leading_stamp_ns
 
 
 def _message(names, position, velocity, effort, sec=12, nanosec=345_000_000, frame=""):
@@ -59,11 +58,11 @@ def test_malformed_bytes_raise_cdr_error(data):
 def test_the_recorder_takes_a_log_time_only_from_a_valid_stamp(sec, nanosec, expected):
     data = JointStateEncoder().encode(0, 0, effort=(1.0, 2.0))
     data = data[:4] + struct.pack("<iI", sec, nanosec) + data[12:]
-    assert stamp_ns(data) == expected
+    assert leading_stamp_ns(data) == expected
 
 
 def test_the_recorder_takes_no_log_time_from_bytes_too_short_for_a_stamp():
-    assert stamp_ns(b"\x00\x01\x00\x00junk") is None
+    assert leading_stamp_ns(b"\x00\x01\x00\x00junk") is None
 
 
 def test_a_joint_trajectory_decodes_as_rclpy_serialized_it():

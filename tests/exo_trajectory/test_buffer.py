@@ -1,6 +1,7 @@
 """/exo/reference chunks read from their CDR bytes: the same samples and refusals as from
 rclpy's message objects, on the fast path and off it."""
 import math
+import time
 
 import pytest
 from builtin_interfaces.msg import Duration
@@ -102,3 +103,19 @@ def test_huge_finite_values_are_read_alike_on_both_paths():
         msg = _chunk(frame_id=frame_id, value=1e308)
         assert reference_samples_from_cdr(serialize_message(msg), DT_NS) == \
             reference_samples(msg, DT_NS)
+
+
+def test_discarding_up_to_a_far_index_is_prompt_and_keeps_what_is_at_or_after_it():
+    """A stamp of 2^31 - 1 s at 1 kHz is an index of ~2e12: one pass over the samples held,
+    not one step per index skipped."""
+    held = buffer.ReferenceBuffer()
+    held.add(0, [(float(k),) * 6 for k in range(5)])
+    held.discard_before(2)  # the usual step: what is below goes, the rest stays
+    assert (held.get(1), held.get(2), len(held)) == (None, (2.0,) * 6, 3)
+    far = (2**31 - 1) * 1000
+    started = time.perf_counter()
+    held.discard_before(far)
+    assert time.perf_counter() - started < 0.1
+    assert len(held) == 0
+    held.add(far - 1, [(1.0,) * 6, (2.0,) * 6])  # below the new lowest: dropped
+    assert (held.get(far - 1), held.get(far)) == (None, (2.0,) * 6)

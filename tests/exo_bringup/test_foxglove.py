@@ -454,6 +454,22 @@ def test_the_feed_makes_one_set_at_a_time_refuses_what_is_not_settable_and_survi
     assert feed.summary()["parameter_requests_failed"] == 2
 
 
+@pytest.mark.ros
+def test_reference_chunks_are_drained_before_the_samples_that_need_them(view):
+    """A sample whose chunk comes in the same drain still gets its reference and error:
+    the feed's own subscriptions, and the recorder's (with --bag), take /exo/reference
+    first."""
+    from exo_bringup import recorder
+    from exo_bringup.live_view_ros import LiveViewFeed
+
+    subscribed = []
+    node = SimpleNamespace(create_subscription=lambda _type, topic, *_, **_raw: subscribed.append(
+        topic))
+    LiveViewFeed(view, node, _ControllerParameters(), _Executor())
+    assert subscribed[0] == "/exo/reference" and len(subscribed) == len(view.graph_topics)
+    assert recorder.TOPICS[0][0] == "/exo/reference"
+
+
 def test_the_layout_parses_and_shows_only_topics_the_server_serves():
     layout = json.loads((config_dir() / "foxglove" / "exo_adrc.json").read_text())
     panels = layout["configById"]
@@ -573,19 +589,30 @@ def test_a_client_gets_every_joint_state_for_a_second_and_switches_the_law(tmp_p
     assert process.returncode == 130, stderr
 
 
+def _reported(view, ports):
+    ports.put(view.port)
+    return view
+
+
 @pytest.mark.ros
-def test_bad_clients_leave_the_run_as_it_is_without_them(tmp_path):
+def test_bad_clients_leave_the_run_as_it_is_without_them(tmp_path, monkeypatch):
     """Recorded too: the live view then takes the graph's topics from the recorder's
     subscriptions."""
+    import queue
+
+    from exo_bringup import orchestrator
     from exo_bringup.orchestrator import RunRequest, run_graph
     from exo_sim.offline import run_offline
     from exo_sim.scenario import load_scenario
 
-    port = _free_port()
+    ports = queue.Queue()  # the port the run's view bound (port 0: no other can take it)
+    made = orchestrator._live_view
+    monkeypatch.setattr(orchestrator, "_live_view", lambda *args: _reported(made(*args), ports))
     errors = []
 
     def clients():
         try:
+            port = ports.get(timeout=90)
             good = Client(port)
             good.subscribe(*SERVED_TOPICS)
             good.until(_data_on("/joint_states"), timeout=90)
@@ -606,7 +633,7 @@ def test_bad_clients_leave_the_run_as_it_is_without_them(tmp_path):
     duration = 40.0
     document = run_graph(RunRequest(load_scenario("paper_nominal"), "sm_adrc",
                                     duration=duration, bag=tmp_path / "bag", out=tmp_path,
-                                    foxglove_port=port))
+                                    foxglove_port=0))
     thread.join(30)
     assert not errors, errors
     assert document["foxglove"]["clients_disconnected"] == {

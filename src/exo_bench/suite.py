@@ -40,14 +40,9 @@ from dataclasses import dataclass
 from importlib import metadata
 from pathlib import Path
 
-from exo_bringup.orchestrator import (
-    DEFAULT_RT_PRIORITY,
-    GraphError,
-    RunRequest,
-    default_rt_priority,
-    run_graph,
-)
+from exo_bringup.orchestrator import GraphError, RunRequest, run_graph
 from exo_bringup.recorder import PER_SAMPLE_TOPICS
+from exo_bringup.request import DEFAULT_RT_PRIORITY, default_rt_priority
 
 from .batch import bench_batch
 from .batch import table_rows as batch_rows

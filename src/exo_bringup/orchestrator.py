@@ -29,30 +29,27 @@ import contextlib
 import json
 import os
 import time
-from dataclasses import dataclass
-from pathlib import Path
 
 import yaml
 
 from exo_common.commands import command_topic
-from exo_common.errors import ExoError, UsageError
-from exo_common.realtime import RT_PRIORITY_ENV, fifo_permitted
+from exo_common.errors import ExoError
+from exo_common.realtime import RT_PRIORITY_ENV
 from exo_common.ros import PARENT_PID_ENV
 from exo_common.stamps import dt_to_ns
 from exo_sim.offline import Switch, by_sample, check_switches
-from exo_sim.scenario import Scenario
 from exo_trajectory.limits import check_limits
 
 from .domain import lease_domain
 from .environment import cleared, environment, ros_environment
 from .processes import NodeProcess, StopSignals, stop_processes
 from .recorder import OPTIONAL_TOPICS
+from .request import RunRequest, realtime_priority, run_file_parameters, run_parameters
 
 PLANT = "exo_plant"
 NODE_MODULES = ((PLANT, "exo_plant.node"), ("exo_trajectory", "exo_trajectory.node"),
                 ("exo_controller", "exo_controller.node"), ("exo_metrics", "exo_metrics.node"))
 CRITICAL_PATH = ("exo_plant", "exo_controller")  # what --rt-priority raises
-DEFAULT_RT_PRIORITY = 50  # ros2_control's controller manager takes SCHED_FIFO 50 too
 CONNECT_TIMEOUT = 60.0   # s of wall time for processes to start and discover each other
 STALL_TIMEOUT = 30.0     # s of wall time without progress before a run is declared stuck
 # realtime: after a node fails, the bag keeps this long of what the plant did next (its
@@ -87,83 +84,6 @@ class GraphError(ExoError, RuntimeError):
 
 class NoAnswer(GraphError, TimeoutError):
     """A service or parameter request got no reply in time."""
-
-
-@dataclass(frozen=True)
-class RunRequest:
-    scenario: Scenario
-    controller: str
-    mode: str = "lockstep"
-    duration: float | None = None
-    switches: tuple[Switch, ...] = ()
-    bag: Path | None = None
-    out: Path = Path("results/run")
-    # SCHED_FIFO priority (1-99) of the critical path, the plant and the controller; 0 for
-    # normal scheduling; None: in realtime mode DEFAULT_RT_PRIORITY where it is permitted,
-    # else (and in lockstep) 0
-    realtime_priority: int | None = None
-    # serve the run live to Foxglove on this port (0: any free one), bound to foxglove_host
-    foxglove_port: int | None = None
-    foxglove_host: str = "127.0.0.1"
-    # a Fast DDS profile in place of the shipped host-only one (fastdds.xml); the run is
-    # refused when it makes a process listen beyond this host (network.py)
-    fastdds_profile: Path | None = None
-
-
-def run_parameters(request: RunRequest, duration: float) -> dict:
-    """Every node's resolved parameters for this run: the scenario's and the run's."""
-    merged = {node: dict(values) for node, values in request.scenario.parameters.items()}
-    for node, body in _run_parameters(request, duration).items():
-        merged[node].update(body["ros__parameters"])
-    return merged
-
-
-def _run_parameters(request: RunRequest, duration: float) -> dict:
-    """The generated parameter file: what this run sets on top of the scenario.
-
-    No node runs on sim time, in either mode: every message is stamped with its sample and
-    no node reads its clock, and a sim-time clock is one more /clock subscription each
-    node's executor thread serves, taking the GIL from the thread that answers the
-    samples (8 s lockstep runs took 8.2 s of CPU with it, 7.1-7.3 s without)."""
-    lockstep = request.mode == "lockstep"
-    groups = by_sample(request.switches, request.scenario.plant.dt)
-    first_switch = groups[0][0] * request.scenario.plant.dt if groups else -1.0
-    run = {
-        # the plant holds at the first switch (lockstep) so that it lands on its sample
-        "exo_plant": {"mode": request.mode, "duration": duration,
-                      "lockstep.hold_at": first_switch if lockstep else -1.0,
-                      "use_sim_time": False},
-        "exo_trajectory": {"duration": duration, "use_sim_time": False},
-        # a bag is the whole record of a run: it includes the observer's state
-        "exo_controller": {"controller_type": request.controller,
-                           # a live view shows the observer's state as a bag records it
-                           "publish_observer": (request.bag is not None
-                                                or request.foxglove_port is not None),
-                           "use_sim_time": False},
-        "exo_metrics": {"use_sim_time": False},
-    }
-    # the scenario's own overrides first (they were validated with it), then the run's
-    return {node: {"ros__parameters": dict(request.scenario.overrides.get(node, {}), **values)}
-            for node, values in run.items()}
-
-
-def default_rt_priority() -> int:
-    """The critical path's priority when none is asked for: DEFAULT_RT_PRIORITY where
-    this process may take it, else 0 (normal scheduling)."""
-    return DEFAULT_RT_PRIORITY if fifo_permitted(DEFAULT_RT_PRIORITY) else 0
-
-
-def _realtime_priority(request: RunRequest) -> int:
-    """The SCHED_FIFO priority of the critical path for this run, 0 for none."""
-    if request.realtime_priority is not None:
-        if not 0 <= request.realtime_priority <= 99:
-            raise UsageError(f"--rt-priority: expected an integer in 0..99, got "
-                             f"{request.realtime_priority!r}")
-        return request.realtime_priority
-    # lockstep runs as fast as it can: under SCHED_FIFO the plant and the controller then
-    # starve the recorder and the metrics node on a busy machine (a bag lost 184 of 8000
-    # samples so), so lockstep asks for it only when told to
-    return default_rt_priority() if request.mode == "realtime" else 0
 
 
 class _GraphRun:
@@ -206,14 +126,14 @@ class _GraphRun:
             out = request.out
             (out / "logs").mkdir(parents=True, exist_ok=True)
             run_file = out / "run_parameters.yaml"
-            run_file.write_text(yaml.safe_dump(_run_parameters(request, self.duration),
+            run_file.write_text(yaml.safe_dump(run_file_parameters(request, self.duration),
                                                sort_keys=False))
             ros_env = ros_environment(self.lease.domain_id, request.fastdds_profile)
             env = dict(cleared(os.environ), PYTHONUNBUFFERED="1", **ros_env,
                        **{PARENT_PID_ENV: str(os.getpid())})
             env.pop(RT_PRIORITY_ENV, None)  # only the critical path gets it, from this run
             self.launched = time.perf_counter()
-            self.realtime_priority = _realtime_priority(request)
+            self.realtime_priority = realtime_priority(request)
             for name, module in NODE_MODULES:
                 child_env = env
                 if self.realtime_priority and name in CRITICAL_PATH:
@@ -256,6 +176,13 @@ class _GraphRun:
             stop_processes(self.children)
             if self.live is not None:
                 self.live.close()
+            # every node of this process destroyed, so that the context ends its participant
+            if self.feed is not None:
+                self.feed.node.destroy_node()
+                self.feed = None
+            if self.recorder is not None:  # a drain failed: the bag stays as it is
+                self.recorder.node.destroy_node()
+                self.recorder = None
             if self.executor is not None:
                 self.executor.shutdown()
             if self.node is not None:

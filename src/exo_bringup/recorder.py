@@ -224,8 +224,13 @@ class BagRecorder:
         return all(recorded[topic] >= samples for topic in self.per_sample_topics)
 
     def close(self) -> None:
+        """Write what is waiting, close the bag, and destroy the subscriptions' node: the
+        run's context can then end its DDS participant (a node left to the garbage
+        collector kept it, and its threads, alive past the run: exo paper slowed down run
+        after run)."""
         self.drain()
         self.writer.close()
+        self.node.destroy_node()
 
 
 def _write_and_tap(write, tap, topic: str, data: bytes) -> None:

@@ -10,7 +10,8 @@ import pytest
 from exo_bench import suite as bench
 from exo_bench.batch import SCENARIOS as BATCH_SCENARIOS
 from exo_bench.numpy_floor import FloorUnsupported, run_numpy_floor
-from exo_bringup.orchestrator import DEFAULT_RT_PRIORITY, GraphError
+from exo_bringup.orchestrator import GraphError
+from exo_bringup.request import DEFAULT_RT_PRIORITY
 from exo_common.realtime import fifo_permitted
 from exo_sim.offline import run_offline
 from exo_sim.scenario import load_scenario

@@ -14,7 +14,8 @@ from mcap_ros2.decoder import DecoderFactory
 
 from exo_analysis.bag import bag_metrics
 from exo_analysis.series import read_series
-from exo_bringup.orchestrator import DEFAULT_RT_PRIORITY, GraphError, RunRequest, run_graph
+from exo_bringup.orchestrator import GraphError, RunRequest, run_graph
+from exo_bringup.request import DEFAULT_RT_PRIORITY
 from exo_common.realtime import fifo_permitted
 from exo_plant.kinematics import frame_transforms
 from exo_sim.offline import Switch, run_offline
@@ -113,11 +114,11 @@ def test_a_diverging_graph_run_ends_with_the_plants_reason(tmp_path):
 
 
 def test_what_exo_run_sets_for_each_run_is_what_a_scenario_file_may_not_set():
-    from exo_bringup.orchestrator import _run_parameters
+    from exo_bringup.request import run_file_parameters
     from exo_sim.scenario import SET_BY_EXO_RUN
 
     request = RunRequest(load_scenario("paper_nominal"), "pd_adrc", bag=Path("unused"))
-    run_file = {(node, key) for node, body in _run_parameters(request, 8.0).items()
+    run_file = {(node, key) for node, body in run_file_parameters(request, 8.0).items()
                 for key in body["ros__parameters"]}
     # the two a scenario gives as defaults, which the run's options override
     defaults = {("exo_trajectory", "duration"), ("exo_controller", "controller_type")}
@@ -194,6 +195,24 @@ def test_the_bag_holds_the_urdf_and_the_frames_of_every_sample(recorded):
     (description,) = [t["topic_metadata"] for t in info["topics_with_message_count"]
                       if t["topic_metadata"]["name"] == "/robot_description"]
     assert description["offered_qos_profiles"][0]["durability"] == "transient_local"
+
+
+def _dds_threads() -> int:
+    """Threads of Fast DDS participants in this process (each has its "dds.ev" thread)."""
+    names = (Path(f"/proc/self/task/{task}/comm").read_text() for task in os.listdir(
+        "/proc/self/task"))
+    return sum(name.startswith("dds.ev") for name in names)
+
+
+def test_a_recorded_run_leaves_no_dds_participant_behind(tmp_path):
+    """exo paper runs 18 recorded graphs in one process: a participant left alive by each
+    (its threads spinning) made every run slower than the one before."""
+    before = _dds_threads()
+    for i in range(2):
+        out = tmp_path / str(i)
+        run_graph(RunRequest(load_scenario("paper_nominal"), "pd_adrc", duration=0.3,
+                             out=out, bag=out / "bag"))
+        assert _dds_threads() == before, f"after run {i + 1}"
 
 
 def test_bag_metrics_equal_the_live_metrics(recorded):

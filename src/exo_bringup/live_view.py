@@ -54,14 +54,13 @@ from exo_common.cdr import (
     JointStateEncoder,
     effort_stamp_ns,
     encode_string,
-    encode_tf_message,
     leading_stamp_ns,
 )
 from exo_common.errors import UsageError
 from exo_common.guard import MessageGuard
 from exo_common.stamps import JOINTS
 from exo_controller.params import CONTROLLER_NODE_PARAM_SPECS
-from exo_plant.kinematics import frame_transforms
+from exo_plant.kinematics import tf_message
 from exo_trajectory.buffer import MalformedReference, ReferenceBuffer, reference_samples_from_cdr
 
 from .ws_guard import FrameGuard
@@ -439,9 +438,8 @@ class LiveView:
             return
         sec, nanosec = divmod(stamp, 1_000_000_000)
         if tf:
-            self._log("/tf", encode_tf_message(
-                sec, nanosec, frame_transforms(self.L1, self.L2, position[0], position[1])),
-                stamp)
+            self._log("/tf", tf_message(self.L1, self.L2, stamp, position[0], position[1]),
+                      stamp)
         if not tracking:
             return
         reference = self._reference.get(index)

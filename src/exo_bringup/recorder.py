@@ -40,7 +40,6 @@ from exo_common import rclpy_private
 from exo_common.cdr import (
     effort_stamp_ns,
     encode_string,
-    encode_tf_message,
     leading_stamp_ns,
 )
 from exo_common.guard import MessageGuard
@@ -52,7 +51,7 @@ from exo_common.ros import (
     REPORT_QOS,
     STATE_QOS,
 )
-from exo_plant.kinematics import frame_transforms
+from exo_plant.kinematics import tf_message
 
 # Each topic's QoS, with a history of 20 s at 1 kHz: the recorder drains from the
 # orchestrator's loop, which two busy cores can hold up for a moment.
@@ -183,10 +182,8 @@ class BagRecorder:
         sample = self._frames_guard.read(data)
         if sample is None:
             return
-        _index, position, _velocity, _effort = sample
-        sec, nanosec = divmod(stamp, 1_000_000_000)
-        transforms = frame_transforms(*self._leg_lengths, position[0], position[1])
-        self.writer.write(self._tf, stamp, encode_tf_message(sec, nanosec, transforms))
+        _index, (q1, q2), _velocity, _effort = sample
+        self.writer.write(self._tf, stamp, tf_message(*self._leg_lengths, stamp, q1, q2))
         self._derived["/tf"] += 1
 
     @property

@@ -21,6 +21,7 @@ from __future__ import annotations
 import math
 from typing import NamedTuple
 
+from exo_common.cdr import encode_tf_message
 from exo_common.ops import SCALAR
 
 BASE_FRAME = "pelvis"
@@ -61,3 +62,10 @@ def frame_transforms(L1: float, L2: float, q1: float, q2: float) -> tuple[Transf
     return (Transform(BASE_FRAME, THIGH, (0.0, 0.0, 0.0), _about_joint_axis(q1)),
             Transform(THIGH, SHANK, (0.0, 0.0, -L1), _about_joint_axis(q2)),
             Transform(SHANK, FOOT, (0.0, 0.0, -L2), _IDENTITY))
+
+
+def tf_message(L1: float, L2: float, stamp_ns: int, q1: float, q2: float) -> bytes:
+    """The /tf message (tf2_msgs/msg/TFMessage CDR) of joint angles (q1, q2) at sample time
+    ``stamp_ns``: what the recorder writes and the live view serves for each sample."""
+    sec, nanosec = divmod(stamp_ns, 1_000_000_000)
+    return encode_tf_message(sec, nanosec, frame_transforms(L1, L2, q1, q2))

@@ -89,12 +89,9 @@ class PlantNode(Node):
         self.state_pub = ros.hot_publisher(self, JointState, "/joint_states", ros.STATE_QOS)
         self.clock_pub = self.create_publisher(Clock, "/clock", ros.CLOCK_QOS)
         self.hot_path = ros.HotPath(self)
-        if self.forward_effort:
-            self.hot_path.subscribe(Float64MultiArray, command_topic(values), self._on_command,
-                                    ros.EFFORT_COMMAND_QOS)
-        else:
-            self.hot_path.subscribe(JointState, command_topic(values), self._on_command,
-                                    ros.COMMAND_QOS)
+        message, qos = ((Float64MultiArray, ros.EFFORT_COMMAND_QOS) if self.forward_effort
+                        else (JointState, ros.COMMAND_QOS))
+        self.hot_path.subscribe(message, topic, self._on_command, qos)
         for service, handler in (("~/start", self._on_start), ("~/resume", self._on_resume),
                                  ("~/timing", self._on_timing)):
             self.create_service(Trigger, service, handler)

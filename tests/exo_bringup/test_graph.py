@@ -454,10 +454,12 @@ def test_bad_messages_published_into_a_running_graph_are_refused_counted_and_nev
                 executor.spin_once(timeout_sec=0.01)
             return condition()
 
-        # the run is past sample 1000 and both victims' subscriptions see this node
+        # the run is past sample 1000 and every reader has matched this node's writers: the
+        # plant (and the recorder) on /joint_command, the controller, the metrics node (and
+        # the recorder) on /joint_states; without the recorder counted, 2 could be met first
         assert spin_until(lambda: clock and clock[-1] >= 1 and
-                          commands.get_subscription_count() >= 1 and
-                          states.get_subscription_count() >= 2)
+                          commands.get_subscription_count() >= 2 and
+                          states.get_subscription_count() >= 3)
         for data in BAD_COMMANDS.values():
             commands.publish(data)
         for data in BAD_STATES.values():

@@ -26,7 +26,10 @@ in realtime alike.
 
 Parameters: exo_controller's ROS parameters appear to the client as
 ``exo_controller.<name>`` (``exo_controller.controller_type``,
-``exo_controller.pd.kp``, ...). The SDK calls the listener on its own threads and
+``exo_controller.pd.kp``, ...), read-only unless the run allows sets (``exo run
+--foxglove-allow-set``): the SDK's Parameters capability has no read-only form, so a set
+is then refused here, before anything is queued, with READ_ONLY as its reason (a status
+message, counted, one line in the log). The SDK calls the listener on its own threads and
 sends nothing else to that client until it returns, so a get is answered from the
 values the orchestrator's loop keeps (read once the controller is up, after each set,
 and every second while a client subscribes to parameter updates, to which a change, a
@@ -42,10 +45,13 @@ holds the parameter's current value.
 """
 from __future__ import annotations
 
+import contextlib
+import logging
 import math
 import queue
 import threading
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import foxglove
 from foxglove.websocket import Capability
@@ -63,7 +69,7 @@ from exo_controller.params import CONTROLLER_NODE_PARAM_SPECS
 from exo_plant.kinematics import tf_message
 from exo_trajectory.buffer import MalformedReference, ReferenceBuffer, reference_samples_from_cdr
 
-from .ws_guard import FrameGuard
+from .ws_guard import LOG, FrameGuard
 
 NODE = "exo_controller"
 PREFIX = NODE + "."  # a controller parameter's name as the client sees it
@@ -74,6 +80,7 @@ PARAMETER_TIMEOUT_S = 2.0  # an SDK thread waits this long for the loop's answer
 # served), so a few MB per client
 BACKLOG = 10_000
 STOP_TIMEOUT_S = 2.0
+READ_ONLY = "parameters are read-only: start exo run with --foxglove-allow-set"
 
 # (topic, type) taken from the graph and logged as they are, /exo/reference only read
 GRAPH_TOPICS = (
@@ -114,6 +121,20 @@ def schema(type_name: str) -> foxglove.Schema:
 
     text, _digest = get_typestore(Stores.ROS2_JAZZY).generate_msgdef(type_name, ros_version=2)
     return foxglove.Schema(name=type_name, encoding="ros2msg", data=text.encode())
+
+
+@contextlib.contextmanager
+def refusals_logged_to(path: Path):
+    """The live view's refusals (clients and parameter sets), one line each, appended to
+    ``path`` while this lasts (exo run: OUT/logs/foxglove.log)."""
+    handler = logging.FileHandler(path)
+    handler.setFormatter(logging.Formatter("%(asctime)s %(message)s"))
+    LOG.addHandler(handler)
+    try:
+        yield
+    finally:
+        LOG.removeHandler(handler)
+        handler.close()
 
 
 # -- parameters: ROS values <-> the client's --------------------------------------------
@@ -236,9 +257,12 @@ class _Listener:
         return self.view.current(names)
 
     def on_set_parameters(self, _client, parameters, request_id=None):
-        self.view.ask(ParameterRequest([p.name for p in parameters],
-                                       [p.get_value() for p in parameters]))
-        return self.view.current([p.name for p in parameters])
+        names = [p.name for p in parameters]
+        if not self.view.allow_set:
+            self.view.refuse_read_only(names)
+        else:
+            self.view.ask(ParameterRequest(names, [p.get_value() for p in parameters]))
+        return self.view.current(names)
 
 
 class LiveView:
@@ -246,11 +270,18 @@ class LiveView:
 
     ``robot_description``: the URDF; ``L1``, ``L2``: the leg's link lengths (m) for /tf;
     ``dt_ns``: the sample period; ``samples``: the run's sample count (no sample time
-    beyond it is taken); ``command_topic``: where the controller's commands go."""
+    beyond it is taken); ``command_topic``: where the controller's commands go;
+    ``token`` and ``origins``: what a browser's page connects with
+    (:class:`~exo_bringup.ws_guard.Admission`); ``allow_set``: whether clients may set
+    the controller's parameters (else they are read-only)."""
 
     def __init__(self, host: str, port: int, robot_description: str, L1: float, L2: float,
-                 dt_ns: int, samples: int, command_topic: str = "/joint_command"):
+                 dt_ns: int, samples: int, command_topic: str = "/joint_command", *,
+                 token: str | None = None, origins=(), allow_set: bool = False):
         self.context = foxglove.Context()
+        self.allow_set = allow_set
+        self.read_only_refused = 0  # set requests refused: the run does not allow sets
+        self._read_only_lock = threading.Lock()  # the SDK's threads count them
         self.description_wanted = threading.Event()
         self.requests: queue.Queue[ParameterRequest] = queue.Queue()
         self._statuses: queue.Queue[str] = queue.Queue()  # errors the SDK's threads found
@@ -287,7 +318,7 @@ class LiveView:
             supported_encodings=["cdr"], server_listener=_Listener(self),
             message_backlog_size=BACKLOG)
         try:
-            self.guard = FrameGuard(host, port, self.server.port)
+            self.guard = FrameGuard(host, port, self.server.port, token, origins)
         except BaseException:
             self.server.stop()
             raise
@@ -363,7 +394,9 @@ class LiveView:
         and those disconnected for what they sent, by reason."""
         return {"port": self.port, "logged": dict(self.logged),
                 "malformed": self.malformed, "clients": self.guard.clients,
-                "clients_disconnected": dict(self.guard.refused)}
+                "clients_disconnected": dict(self.guard.refused),
+                "allow_set": self.allow_set,
+                "parameter_sets_read_only": self.read_only_refused}
 
     def close(self) -> None:
         """Stop the server; a parameter request still waiting is let go."""
@@ -389,6 +422,16 @@ class LiveView:
         if not names:
             return list(parameters.values())
         return [parameters[name] for name in names if name in parameters]
+
+    def refuse_read_only(self, names: list[str]) -> None:
+        """A client's set when the run does not allow sets: nothing is queued; counted,
+        logged, and the clients told by the loop (an SDK thread must not call the
+        server)."""
+        message = f"{', '.join(names) or 'nothing'} not set: {READ_ONLY}"
+        with self._read_only_lock:
+            self.read_only_refused += 1
+        LOG.warning("refused a parameter set: %s", message)
+        self._statuses.put(message)
 
     def ask(self, request: ParameterRequest) -> None:
         """Queue ``request`` for the loop and wait until it has been made (an SDK

@@ -120,11 +120,15 @@ class _GraphRun:
         self._environment = contextlib.ExitStack()
         self.lease = lease_domain()
         try:
-            if request.foxglove_port is not None:
-                # a port in use: before any node
-                self.live = _live_view(request, self.dt_ns, self.samples, self.command_topic)
             out = request.out
             (out / "logs").mkdir(parents=True, exist_ok=True)
+            if request.foxglove_port is not None:
+                from .live_view import refusals_logged_to
+
+                self._environment.enter_context(refusals_logged_to(out / "logs" /
+                                                                   "foxglove.log"))
+                # a port in use: before any node
+                self.live = _live_view(request, self.dt_ns, self.samples, self.command_topic)
             run_file = out / "run_parameters.yaml"
             run_file.write_text(yaml.safe_dump(run_file_parameters(request, self.duration),
                                                sort_keys=False))
@@ -540,7 +544,8 @@ def _live_view(request: RunRequest, dt_ns: int, samples: int, command_topic: str
     model = request.scenario.plant.model.params
     return LiveView(request.foxglove_host, request.foxglove_port,
                     scenario_robot_description(request.scenario), model.L1, model.L2, dt_ns,
-                    samples, command_topic)
+                    samples, command_topic, token=request.foxglove_token,
+                    origins=request.foxglove_origins, allow_set=request.foxglove_allow_set)
 
 
 def run_graph(request: RunRequest, progress=None) -> dict:

@@ -2,7 +2,7 @@
 scenario: the generated parameter file and the critical path's scheduling."""
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 from exo_common.errors import UsageError
@@ -29,6 +29,12 @@ class RunRequest:
     # serve the run live to Foxglove on this port (0: any free one), bound to foxglove_host
     foxglove_port: int | None = None
     foxglove_host: str = "127.0.0.1"
+    # what a browser's page connects with (ws_guard.Admission): the run's token in the
+    # URL (None: none does) or one of these origins; a native client needs neither
+    foxglove_token: str | None = field(default=None, repr=False)
+    foxglove_origins: tuple[str, ...] = ()
+    # whether live-view clients may set exo_controller's parameters (else read-only)
+    foxglove_allow_set: bool = False
     # a Fast DDS profile in place of the shipped host-only one (fastdds.xml); the run is
     # refused when it makes a process listen beyond this host (network.py)
     fastdds_profile: Path | None = None

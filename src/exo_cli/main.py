@@ -15,6 +15,7 @@ import signal
 import sys
 from pathlib import Path
 
+from exo_bringup.ws_guard import new_token, normalize_origin, view_url
 from exo_common.data import config_dir
 from exo_common.errors import Diverged, ExoError, UsageError
 from exo_common.realtime import parse_rt_priority
@@ -50,6 +51,13 @@ def _port(text: str) -> int:
     if not 1 <= port <= 65535:
         raise argparse.ArgumentTypeError(f"expected a port in 1..65535, got {text!r}")
     return port
+
+
+def _origin(text: str) -> str:
+    try:
+        return normalize_origin(text)
+    except UsageError as err:
+        raise argparse.ArgumentTypeError(str(err).removeprefix("--foxglove-origin ")) from None
 
 
 def _switch(text: str) -> Switch:
@@ -123,8 +131,17 @@ def _parser() -> argparse.ArgumentParser:
                      help="serve the run live to Foxglove (a Foxglove SDK WebSocket server "
                           f"on PORT, default {DEFAULT_FOXGLOVE_PORT}; docs/foxglove.md)")
     run.add_argument("--foxglove-host", metavar="HOST",
-                     help="the address the Foxglove server binds (default 127.0.0.1; the "
-                          "server has no authentication)")
+                     help="the address the Foxglove server binds (default 127.0.0.1; "
+                          "native clients need no token: beyond loopback anyone who "
+                          "reaches it watches)")
+    run.add_argument("--foxglove-allow-set", action="store_true",
+                     help="let Foxglove clients set exo_controller's parameters (default: "
+                          "read-only, a set is refused)")
+    run.add_argument("--foxglove-origin", type=_origin, action="append", default=[],
+                     metavar="URL",
+                     help="a web origin whose pages may connect without the run's token, "
+                          "e.g. https://app.foxglove.dev (repeatable; default: a page "
+                          "connects only with the token URL printed at the start)")
     run.add_argument("--out", type=Path, metavar="DIR",
                      help="output directory (default: results/run/SCENARIO_CONTROLLER_MODE)")
 
@@ -299,21 +316,33 @@ def _run(args) -> int:
     out = output_folder(args.out or Path("results") / "run" / f"{scenario.name}_{law}_{args.mode}")
     if args.fastdds_profile is not None and not args.fastdds_profile.is_file():
         raise UsageError(f"--fastdds-profile {args.fastdds_profile}: no such file")
-    if args.foxglove_host is not None and args.foxglove is None:
-        raise UsageError("--foxglove-host: only with --foxglove")
+    if args.foxglove is None:
+        for flag, given in (("--foxglove-host", args.foxglove_host is not None),
+                            ("--foxglove-allow-set", args.foxglove_allow_set),
+                            ("--foxglove-origin", args.foxglove_origin)):
+            if given:
+                raise UsageError(f"{flag}: only with --foxglove")
     host = args.foxglove_host or "127.0.0.1"
+    token = new_token() if args.foxglove is not None else None
     request = RunRequest(scenario, law, args.mode, None, tuple(args.switch), args.bag, out,
                          args.rt_priority, fastdds_profile=args.fastdds_profile,
-                         foxglove_port=args.foxglove, foxglove_host=host)
+                         foxglove_port=args.foxglove, foxglove_host=host,
+                         foxglove_token=token, foxglove_origins=tuple(args.foxglove_origin),
+                         foxglove_allow_set=args.foxglove_allow_set)
     if args.foxglove is not None:
         from exo_bringup.network import is_loopback
 
         if not is_loopback(host):
             print(f"warning: --foxglove-host {host}: the Foxglove server has no "
-                  f"authentication: anyone who reaches {host}:{args.foxglove} watches the "
-                  "run and can set exo_controller's parameters", file=sys.stderr)
-        print(f"foxglove: ws://{host}:{args.foxglove} (Foxglove: Open connection, Foxglove "
-              "WebSocket; layout: config/foxglove/exo_adrc.json)", file=sys.stderr)
+                  f"authentication for native clients: anyone who reaches "
+                  f"{host}:{args.foxglove} watches the run"
+                  + (" and can set exo_controller's parameters" if args.foxglove_allow_set
+                     else ""), file=sys.stderr)
+        print(f"foxglove: {view_url(host, args.foxglove, token)} (Foxglove: Open "
+              "connection, Foxglove WebSocket, this URL; layout: "
+              "config/foxglove/exo_adrc.json; parameters "
+              + ("settable" if args.foxglove_allow_set
+                 else "read-only, --foxglove-allow-set to set them") + ")", file=sys.stderr)
     tty = sys.stderr.isatty()
     reported = [0.0]
 
@@ -359,7 +388,9 @@ def _run(args) -> int:
         print(f"foxglove: {live['clients']} client(s)"
               + (f", disconnected: {refused}" if refused else "")
               + f"; parameters set {live['parameters_accepted']}, refused "
-                f"{live['parameters_refused']}")
+                f"{live['parameters_refused']}"
+              + (f", {live['parameter_sets_read_only']} set(s) refused as read-only "
+                 "(--foxglove-allow-set)" if live["parameter_sets_read_only"] else ""))
     if document["bag"]:
         print(f"bag: {document['bag']}")
         if not document["bag_complete"]:

@@ -20,16 +20,18 @@ def _free_port() -> int:
 
 class Client:
     """A Foxglove WebSocket client: the channels the server advertises (``served``),
-    subscriptions, message data (binary opcode 1) and the JSON ops."""
+    subscriptions, message data (binary opcode 1) and the JSON ops. ``url``: what it
+    opens (default ws://127.0.0.1:PORT), with ``origin`` as a browser's page sends it."""
 
-    def __init__(self, port: int, timeout: float = 60.0, served=SERVED_TOPICS):
+    def __init__(self, port: int, timeout: float = 60.0, served=SERVED_TOPICS,
+                 url: str | None = None, origin: str | None = None):
         deadline = time.monotonic() + timeout
         self._held = contextlib.ExitStack()
         while True:  # the server may not be up yet
             try:
                 self.ws = self._held.enter_context(connect(
-                    f"ws://127.0.0.1:{port}", subprotocols=[SUBPROTOCOL], max_size=None,
-                    open_timeout=5))
+                    url or f"ws://127.0.0.1:{port}", subprotocols=[SUBPROTOCOL],
+                    max_size=None, open_timeout=5, origin=origin))
                 break
             except OSError:
                 if time.monotonic() > deadline:
@@ -79,6 +81,20 @@ class Client:
 
 def _data_on(topic):
     return lambda message: message[2] if message[:2] == ("data", topic) else None
+
+
+def _reply(request_id):
+    """The parameter values the server answers the request ``request_id`` with."""
+    def accept(message):
+        if message[0] == "json" and message[1].get("id") == request_id:
+            return {p["name"]: p["value"] for p in message[1]["parameters"]}
+        return None
+    return accept
+
+
+def _status(message):
+    """A status message's fields."""
+    return message[1] if message[0] == "json" and message[1]["op"] == "status" else None
 
 
 def _stamp_ns(payload: bytes) -> int:

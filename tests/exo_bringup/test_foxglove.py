@@ -8,10 +8,13 @@ import threading
 import time
 from types import SimpleNamespace
 
+import foxglove
 import pytest
-from websockets.exceptions import ConnectionClosed
+from websockets.exceptions import ConnectionClosed, InvalidStatus
+from websockets.sync.client import connect
 
 from exo_bringup.live_view import (
+    READ_ONLY,
     SERVED_TOPICS,
     LiveView,
     ParameterRefused,
@@ -29,7 +32,7 @@ from exo_common.cdr import (
 )
 from exo_common.data import config_dir
 from exo_plant.kinematics import frame_transforms
-from tests.exo_bringup.foxglove_client import SUBPROTOCOL, Client, _data_on
+from tests.exo_bringup.foxglove_client import SUBPROTOCOL, Client, _data_on, _reply, _status
 
 DT_NS = 1_000_000
 SAMPLES = 1000  # the run the view fixture serves: 1 s
@@ -149,7 +152,8 @@ def test_a_silent_or_unmasked_client_is_disconnected_and_counted(view, monkeypat
         assert silent.recv(1) == b""  # closed by the relay
     with socket.create_connection(("127.0.0.1", view.port)) as raw:
         raw.settimeout(30)
-        raw.sendall(b"GET / HTTP/1.1\r\nHost: x\r\nUpgrade: websocket\r\n"
+        raw.sendall(b"GET / HTTP/1.1\r\nHost: 127.0.0.1:%d\r\nUpgrade: websocket\r\n"
+                    % view.port +
                     b"Connection: Upgrade\r\nSec-WebSocket-Key: dGhlIHNhbXBsZSBub25jZQ==\r\n"
                     b"Sec-WebSocket-Version: 13\r\nSec-WebSocket-Protocol: foxglove.sdk.v1"
                     b"\r\n\r\n")
@@ -231,6 +235,88 @@ def test_only_the_controllers_parameters_that_change_live_can_be_set():
                          ("exo_controller.command_interface", "read-only")]:
         with pytest.raises(ParameterRefused, match=reason):
             ros_name(name)
+
+
+def test_without_allow_set_a_set_is_refused_with_the_reason_and_nothing_is_queued(
+        view, caplog):
+    view.update_parameters({"exo_controller.controller_type": foxglove.Parameter(
+        "exo_controller.controller_type", value="sm_adrc")})
+    client = Client(view.port)
+    stop = _turning(view)
+    try:
+        client.send(op="setParameters", id="set", parameters=[
+            {"name": "exo_controller.controller_type", "value": "pd_adrc"}])
+        found = {}  # the reply comes at once, the status at the loop's next turn
+
+        def both(message):
+            for key, accept in (("status", _status), ("reply", _reply("set"))):
+                if (value := accept(message)) is not None:
+                    found[key] = value
+            return True if len(found) == 2 else None
+
+        client.until(both)
+        assert found["status"]["level"] == 2  # error
+        assert found["status"]["message"] == (
+            f"exo_controller.controller_type not set: {READ_ONLY}")
+        assert "--foxglove-allow-set" in found["status"]["message"]
+        assert found["reply"] == {"exo_controller.controller_type": "sm_adrc"}
+        client.send(op="getParameters", parameterNames=[], id="get")  # still served
+        assert client.until(_reply("get")) == {"exo_controller.controller_type": "sm_adrc"}
+    finally:
+        stop.set()
+        client.close()
+    assert view.pending() == []  # nothing went to the loop, so nothing to the controller
+    summary = view.summary()
+    assert (summary["allow_set"], summary["parameter_sets_read_only"]) == (False, 1)
+    assert [r.getMessage() for r in caplog.records if "parameter set" in r.getMessage()] == [
+        f"refused a parameter set: exo_controller.controller_type not set: {READ_ONLY}"]
+
+
+def test_with_allow_set_a_set_goes_to_the_loop(monkeypatch):
+    from exo_bringup import live_view
+
+    monkeypatch.setattr(live_view, "PARAMETER_TIMEOUT_S", 0.5)  # no loop answers here
+    settable = LiveView("127.0.0.1", 0, "<robot/>", 0.54, 0.48, DT_NS, SAMPLES,
+                        allow_set=True)
+    settable.update_parameters({})
+    client = Client(settable.port)
+    try:
+        client.send(op="setParameters", id="set", parameters=[
+            {"name": "exo_controller.controller_type", "value": "pd_adrc"}])
+        client.until(_reply("set"))
+        (request,) = settable.pending()
+        assert (request.names, request.values) == (["exo_controller.controller_type"],
+                                                   ["pd_adrc"])
+        assert settable.summary()["parameter_sets_read_only"] == 0
+    finally:
+        client.close()
+        settable.close()
+
+
+def test_a_page_connects_with_the_token_or_from_a_listed_origin_only():
+    guarded = LiveView("127.0.0.1", 0, "<robot/>", 0.54, 0.48, DT_NS, SAMPLES,
+                       token="secret", origins=["https://listed.example"])
+    url = f"ws://127.0.0.1:{guarded.port}"
+    try:
+        for origin, path in [("null", "/"), ("file://", "/"), ("https://evil.example", "/"),
+                             ("null", "/?token=wrong")]:
+            with pytest.raises(InvalidStatus) as refused:
+                Client(guarded.port, url=url + path, origin=origin)
+            assert refused.value.response.status_code == 403
+        for origin, path in [("null", "/?token=secret"), ("https://listed.example", "/"),
+                             (None, "/")]:
+            Client(guarded.port, url=url + path, origin=origin).close()
+        # a name made to resolve to this host (DNS rebinding), even with the token
+        rebound = socket.create_connection(("127.0.0.1", guarded.port))
+        with pytest.raises(InvalidStatus) as refused:
+            connect(f"ws://evil.example:{guarded.port}/?token=secret", sock=rebound,
+                    origin=f"http://evil.example:{guarded.port}", open_timeout=10)
+        assert refused.value.response.status_code == 421
+        assert b"host not allowed: Host 'evil.example:" in refused.value.response.body
+        assert guarded.guard.refused == {"origin not allowed": 3, "wrong token": 1,
+                                         "host not allowed": 1}
+    finally:
+        guarded.close()
 
 
 def test_a_set_not_sent_in_time_is_cancelled_and_never_made(view, monkeypatch):
@@ -423,6 +509,23 @@ def test_a_port_in_use_is_one_line_naming_it_and_exit_2(tmp_path, capsys):
     assert status == 2
     assert err[-1] == f"exo: error: --foxglove {port}: port {port} on 127.0.0.1 is in use"
     assert "Traceback" not in "\n".join(err)
+
+
+@pytest.mark.parametrize("flag", [["--foxglove-allow-set"],
+                                  ["--foxglove-origin", "https://app.foxglove.dev"]])
+def test_the_live_view_s_options_only_with_foxglove(tmp_path, capsys, flag):
+    assert main(["run", "--scenario", "paper_nominal", *flag,
+                 "--out", str(tmp_path / "a")]) == 2
+    assert capsys.readouterr().err.strip() == f"exo: error: {flag[0]}: only with --foxglove"
+
+
+def test_an_origin_with_a_path_is_refused_in_one_line(tmp_path, capsys):
+    with pytest.raises(SystemExit) as exited:
+        main(["run", "--scenario", "paper_nominal", "--foxglove", "--foxglove-origin",
+              "https://app.foxglove.dev/studio", "--out", str(tmp_path / "a")])
+    assert exited.value.code == 2
+    (line,) = capsys.readouterr().err.strip().splitlines()
+    assert "--foxglove-origin: 'https://app.foxglove.dev/studio': expected an origin" in line
 
 
 def test_a_host_beyond_loopback_must_be_asked_for_and_is_told_it_has_no_authentication(

@@ -7,10 +7,17 @@ import threading
 import time
 
 import pytest
-from websockets.exceptions import ConnectionClosed
+from websockets.exceptions import ConnectionClosed, InvalidStatus
 
-from exo_bringup.live_view import SERVED_TOPICS
-from tests.exo_bringup.foxglove_client import Client, _data_on, _free_port, _stamp_ns
+from exo_bringup.live_view import READ_ONLY, SERVED_TOPICS
+from tests.exo_bringup.foxglove_client import (
+    Client,
+    _data_on,
+    _free_port,
+    _reply,
+    _stamp_ns,
+    _status,
+)
 
 DT_NS = 1_000_000
 
@@ -25,17 +32,29 @@ def _diagnostic_law(payload: bytes):
     return None
 
 
+def _printed_url(stderr) -> str:
+    """The URL exo run prints for the live view (its first lines on stderr)."""
+    for line in stderr:
+        if line.startswith("foxglove: ws://"):
+            return line.split()[1]
+    raise AssertionError("exo run printed no foxglove: ws://... line")
+
+
 @pytest.mark.ros
 def test_a_client_gets_every_joint_state_for_a_second_and_switches_the_law(tmp_path):
+    """With --foxglove-allow-set; the client opens the URL printed, as a page (Origin
+    null, as a sandboxed frame or perhaps Foxglove's desktop app sends)."""
     port = _free_port()
     process = subprocess.Popen(
         [sys.executable, "-m", "exo_cli", "run", "--scenario", "paper_nominal",
          "--controller", "sm_adrc", "--duration", "60", "--foxglove", str(port),
-         "--out", str(tmp_path / "out")],
+         "--foxglove-allow-set", "--out", str(tmp_path / "out")],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
         preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     try:
-        client = Client(port)
+        url = _printed_url(process.stderr)
+        assert url.startswith(f"ws://127.0.0.1:{port}/?token=")
+        client = Client(port, url=url, origin="null")
         # /joint_states alone for the gaps: with every topic, a client lagging on a
         # loaded machine loses the oldest of ~6 messages a sample at several kHz
         client.subscribe("/joint_states")
@@ -48,29 +67,21 @@ def test_a_client_gets_every_joint_state_for_a_second_and_switches_the_law(tmp_p
         assert gaps == [DT_NS] * len(gaps)  # every sample, none twice
         client.subscribe("/diagnostics")  # in before the reply to the get below
 
-        def reply(request_id):
-            def accept(message):
-                if message[0] == "json" and message[1].get("id") == request_id:
-                    return {p["name"]: p["value"] for p in message[1]["parameters"]}
-                return None
-            return accept
-
         client.send(op="getParameters", parameterNames=[], id="all")
-        values = client.until(reply("all"))
+        values = client.until(_reply("all"))
         assert values["exo_controller.controller_type"] == "sm_adrc"
         assert values["exo_controller.pd.kp"] == [1600.0, 1600.0]
 
         client.send(op="setParameters", id="bad", parameters=[
             {"name": "exo_controller.controller_type", "value": "bang_bang"}])
-        status = client.until(lambda m: m[1] if m[0] == "json" and m[1]["op"] == "status"
-                              else None)
+        status = client.until(_status)
         assert status["level"] == 2  # error
         assert "bang_bang" in status["message"] and "expected one of" in status["message"]
-        assert client.until(reply("bad")) == {"exo_controller.controller_type": "sm_adrc"}
+        assert client.until(_reply("bad")) == {"exo_controller.controller_type": "sm_adrc"}
 
         client.send(op="setParameters", id="good", parameters=[
             {"name": "exo_controller.controller_type", "value": "pd_adrc"}])
-        assert client.until(reply("good")) == {"exo_controller.controller_type": "pd_adrc"}
+        assert client.until(_reply("good")) == {"exo_controller.controller_type": "pd_adrc"}
         # the controller reports the switch it made on /diagnostics
         assert client.until(lambda m: _diagnostic_law(m[2]) if m[:2] == (
             "data", "/diagnostics") else None) == "pd_adrc"
@@ -114,6 +125,12 @@ def test_bad_clients_leave_the_run_as_it_is_without_them(tmp_path, monkeypatch):
                 with pytest.raises(ConnectionClosed):
                     while True:
                         bad.ws.recv(timeout=10)
+            with pytest.raises(InvalidStatus):  # a page without the token
+                Client(port, origin="https://evil.example")
+            # read-only without --foxglove-allow-set: the law stays (the figures below)
+            good.send(op="setParameters", id="set", parameters=[
+                {"name": "exo_controller.controller_type", "value": "pd_adrc"}])
+            assert READ_ONLY in good.until(_status)["message"]
             good.until(_data_on("/joint_states"))  # still served
             good.close()
         except BaseException as err:  # reported by the test's own thread
@@ -129,7 +146,12 @@ def test_bad_clients_leave_the_run_as_it_is_without_them(tmp_path, monkeypatch):
     thread.join(30)
     assert not errors, errors
     assert document["foxglove"]["clients_disconnected"] == {
-        "garbage message (not JSON)": 1, "binary message": 1, "oversized frame": 1}
+        "garbage message (not JSON)": 1, "binary message": 1, "oversized frame": 1,
+        "origin not allowed": 1}
+    assert document["foxglove"]["parameter_sets_read_only"] == 1
+    assert document["foxglove"]["parameters_accepted"] == 0
+    log = (tmp_path / "logs" / "foxglove.log").read_text().splitlines()
+    assert len(log) == 5 and "origin not allowed: Origin 'https://evil.example'" in log[3]
     assert document["bag_complete"]
     # through the recorder
     assert document["foxglove"]["logged"]["/joint_states"] >= document["samples"]

@@ -106,7 +106,9 @@ def evaluate(task: TrialTask) -> dict:
     ran = wallclock.perf_counter()
     worse = np.maximum(columns["hip_rmse"], columns["knee_rmse"])
     tv_u = columns["hip_tv_u"] + columns["knee_tv_u"]
-    # a diverged leg's indices are NaN (and its diverged_time set, where known)
+    # a diverged leg's figures are NaN (and its diverged_time set, where known): it counts
+    # as +inf in every objective and constraint, never NaN (optuna refuses a NaN, and
+    # _percentile orders +inf, not NaN)
     diverged = ~np.isfinite(worse) | np.isfinite(columns["diverged_time"])
     faulted = np.isfinite(columns["safety_fault_time"]) & ~diverged
     worse, tv_u = np.where(diverged, math.inf, worse), np.where(diverged, math.inf, tv_u)
@@ -124,7 +126,8 @@ def evaluate(task: TrialTask) -> dict:
     ratio, ratio_where = worst(ratios)
     clamped, clamped_where = worst(ticks * batch.dt)
     reached = (ratios >= 1.0 - TORQUE_TOLERANCE).any(axis=0)
-    clamped_time = np.where(reached, math.inf, np.max(ticks, axis=0) * batch.dt)
+    clamped_time = np.where(reached | diverged[people], math.inf,
+                            np.max(ticks, axis=0) * batch.dt)
     result = {
         "rmse_p95": _percentile(worse[people]), "tv_u_p95": _percentile(tv_u[people]),
         "rmse_median": float(np.median(worse[people])),
@@ -200,7 +203,9 @@ def reasons(evaluation: dict) -> list[str]:
         found.append(f"torque: the command sat at the limit {p95} (p95; {CLAMP_TIME:g} s "
                      f"allowed), at most {e['clamped_worst']:.3g} s ({e['clamped_where']})"
                      + (f"; the delivered torque reached it for {_patients(reached)}"
-                        if reached else ""))
+                        if reached else "")
+                     + ("; a diverged patient counts as at it throughout"
+                        if e["diverged"] else ""))
     if (failed := nominal_failed(evaluation)) is not None:
         found.append(f"diverged: the scenario's own leg {failed}")
     for key, what in (("diverged", "diverged"), ("faulted", "safety fault")):

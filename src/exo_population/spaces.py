@@ -5,6 +5,7 @@ Part of a study's identity (exo_population.tune): a changed space is another stu
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Callable
 
@@ -67,7 +68,10 @@ class SearchSpace:
         return [dimension.describe() for dimension in self.dimensions]
 
 
-W0 = (20.0, 800.0)  # rad/s, every law's observer bandwidth (below 1/dt: euler's bound)
+# rad/s, every law's observer bandwidth. At the 1 kHz period w0 dt <= 0.8: forward Euler's
+# error poles 1 - w0 dt (triple) are stable for w0 dt < 2, and below 1 also positive (no
+# error alternating in sign)
+W0 = (20.0, 800.0)
 
 
 def _pd_gains(p: dict) -> dict:
@@ -93,8 +97,23 @@ def _ct_gains(p: dict) -> dict:
     return {"ct.kp": _pair(p, "kp"), "ct.kd": _pair(p, "kd"), "eso.bandwidth": _pair(p, "w0")}
 
 
+def tracking_time(kp: float, ki: float, kd: float, default: float) -> float:
+    """PID's anti-windup tracking time for gains kp, ki, kd: Tt = sqrt(Ti Td), Ti = kp / ki,
+    Td = kd / kp (Astrom & Hagglund, Advanced PID Control, ISA 2006, sec. 3.5, as the
+    law's default follows it: exo_controller.laws.pid), which is sqrt(kd / ki). Without an
+    integral (ki = 0, Ti infinite) or a derivative (kd = 0, Td = 0) the rule gives no Tt in
+    (0, inf), and A&H's bound Td < Tt < Ti leaves it open: ``default`` is kept."""
+    if ki == 0.0 or kd == 0.0:
+        return default
+    return math.sqrt((kp / ki) * (kd / kp))
+
+
 def _pid_gains(p: dict) -> dict:
-    return {"pid.kp": _pair(p, "kp"), "pid.ki": _pair(p, "ki"), "pid.kd": _pair(p, "kd"),
+    kp, ki, kd = _pair(p, "kp"), _pair(p, "ki"), _pair(p, "kd")
+    # Tt follows the sampled gains: a fixed Tt would leave the rule as the gains move 20x
+    return {"pid.kp": kp, "pid.ki": ki, "pid.kd": kd,
+            "pid.tracking_time": [tracking_time(*gains) for gains in
+                                  zip(kp, ki, kd, PID_TRACKING_TIME, strict=True)],
             "eso.bandwidth": _pair(p, "w0")}
 
 
@@ -106,6 +125,7 @@ def _around_default(parameter: str, name: str, factor: float) -> tuple[Dimension
 
 
 PID_FACTOR = 20.0  # the PID space: each gain from its default / 20 to its default * 20
+PID_TRACKING_TIME = default_of(LAW_PARAM_SPECS, "pid.tracking_time")  # where no rule gives it
 SPACES = {
     "pd_adrc": SearchSpace(
         "pd_adrc", (*_per_joint("wc", 5.0, 150.0), *_per_joint("w0", *W0),
@@ -124,6 +144,6 @@ SPACES = {
         "pid", (*_around_default("pid.kp", "kp", PID_FACTOR),
                 *_around_default("pid.ki", "ki", PID_FACTOR),
                 *_around_default("pid.kd", "kd", PID_FACTOR), *_per_joint("w0", *W0)),
-        _pid_gains, kept=(*KEPT, "pid.tracking_time")),
+        _pid_gains),
 }
 CONTROLLERS = tuple(SPACES)

@@ -17,16 +17,23 @@ and three constraints, each feasible at <= 0 (optuna's ``Trial.set_constraint``)
   ``torque_limit``, the worse joint), less :data:`CLAMP_TIME`, the observers' start-up
   allowance. A patient whose delivered torque reached the drive's limit (the smaller of
   the controller's and the plant's ``actuator.torque_limit`` where nonzero) counts as
-  clamped throughout. (The delivered peak alone would not do: the drive's limit acts
-  before its torque lag, so behind a lag a clamped command never quite reaches it. And no
-  clamping at all would not do: the observers start without the leg's weight, and the
-  correction that follows sits at a 60 N m hip limit for some 20-100 ms for most
-  patients above about 80 kg, however smooth the gains.)
+  clamped throughout, as does one whose loop diverged. (The delivered peak alone would
+  not do: the drive's limit acts before its torque lag, so behind a lag a clamped
+  command never quite reaches it. And no clamping at all would not do: the observers
+  start without the leg's weight, and the correction that follows sits at a 60 N m hip
+  limit for some 20-100 ms for most patients above about 80 kg, however smooth the
+  gains.)
 - ``diverged``: no patient's loop, and not the scenario's own leg's, diverged or latched
   a safety fault (their number);
 - ``stability``: ``exo stability`` passes on the scenario's own leg with the trial's gains
   (:func:`exo_analysis.stability.analyse`, every :data:`STABILITY_EVERY` s): the largest
   |z| less :data:`~exo_analysis.stability.UNSTABLE`.
+
+A patient whose loop diverged counts as +inf in both objectives and in the ``torque``
+constraint, larger than every finite value (its figures are NaN, which optuna refuses as
+a value or a constraint): a percentile is +inf where it weighs such a patient. A patient
+whose safety fault latched finished its run (at zero torque from the fault on): its
+figures are finite and kept, and like a diverged one it fails the ``diverged`` constraint.
 
 An infeasible trial keeps its reason (user attribute ``reason``). The scenario's own leg
 (``nominal``) also runs with every trial (its indices are what ``exo offline`` prints for
@@ -84,7 +91,9 @@ DEFAULT_SCENARIO = "clinical_uncertain"
 PAPER_SCENARIO = "paper_match_nominal"  # its controller settings are "the paper's gains"
 DEFAULT_BATCH = 4  # slots sampled together (and run in parallel on Dask)
 STUDY_FILE = "study.db"
-FORMAT = 1  # of the study's identity (a user attribute); the spaces below are part of it
+# of the study's identity (a user attribute); the spaces below are part of it. 2: a diverged
+# patient's time at the limit is +inf (it was NaN), and PID's Tt follows its gains
+FORMAT = 2
 OBJECTIVES = ("rmse_p95", "tv_u_p95")
 OBJECTIVE_LABELS = {"rmse_p95": "p95 worse-joint RMSE (rad)",
                     "tv_u_p95": "p95 TV(u), hip + knee (N m/s)"}

@@ -151,7 +151,7 @@ def test_a_lookahead_shorter_than_the_clock_period_is_refused(config):
 def test_an_unstable_euler_observer_is_refused(config):
     _assert_refused(config, "exo_controller:\n  ros__parameters:\n"
                     "    eso: {discretization: euler, bandwidth: [3000.0, 98.0]}\n",
-                    "exo_controller.eso.bandwidth", "w0 * dt < 1")
+                    "exo_controller.eso.bandwidth", "w0 * dt = 3")  # stable below 2
 
 
 @pytest.mark.parametrize("duration", ["inf", "nan", "0", "5000"])
@@ -197,7 +197,7 @@ def test_controller_limits_in_the_wrong_order_are_refused_at_load(config):
     ("exo_trajectory.node", "profile: cga_stride\n    stride: {period: 1.0, blend: 2.0}",
      "stride.blend"),
     ("exo_controller.node", "eso: {discretization: euler, bandwidth: [3000.0, 98.0]}",
-     "w0 * dt < 1"),
+     "w0 * dt = 3"),
     ("exo_plant.node", "dt: 0.0", "dt"),
 ])
 @pytest.mark.ros

@@ -6,12 +6,19 @@ import csv
 import itertools
 import json
 import math
+from pathlib import Path
 
+import numpy as np
 import pytest
 
+from exo_common.errors import UsageError
+from exo_common.params import default_of
+from exo_common.stamps import JOINTS
 from exo_controller.adrc import CONTROLLER_PARAM_SPECS, CONTROLLER_TYPES
+from exo_controller.laws import LAW_PARAM_SPECS
 from exo_population import evaluation as scoring
-from exo_population import tune
+from exo_population import spaces, tune
+from exo_sim.scenario import load_scenario
 from tests.cliutil import exo
 
 SHORT = "exo_trajectory:\n  ros__parameters:\n    duration: 1.5\n"
@@ -168,6 +175,20 @@ def test_every_law_has_a_space_within_its_parameters_ranges():
                                                        else [float(value)]))
 
 
+def test_the_spaces_observer_bandwidths_keep_forward_euler_stable():
+    """The Euler ESO's error matrix I + dt (A - L C), L = [3 w0, 3 w0^2, w0^3], has the
+    characteristic polynomial (z - (1 - w0 dt))^3: stable for 0 < w0 dt < 2 (not < 1);
+    the spaces' w0 keep below 1 too (spaces.W0)."""
+    dt = load_scenario(tune.DEFAULT_SCENARIO).parameters["exo_controller"]["dt"]
+    drift = np.diag([1.0, 1.0], k=1)  # A: z1' = z2, z2' = z3 (+ v), z3' = 0
+    for w0 in (*spaces.W0, 1.5 / dt, 1.99 / dt, 2.0 / dt):
+        error = np.eye(3) + dt * (drift - np.outer([3 * w0, 3 * w0 ** 2, w0 ** 3], [1, 0, 0]))
+        assert np.poly(error) == pytest.approx(np.poly([1.0 - w0 * dt] * 3), abs=1e-12)
+        decayed = np.linalg.norm(np.linalg.matrix_power(error, 20000)) < 1e-6
+        assert decayed == (w0 * dt < 2.0)
+    assert 0.0 < min(spaces.W0) * dt and max(spaces.W0) * dt < 1.0
+
+
 @pytest.mark.parametrize("values, expected", [
     ([1.0] * 20 + [math.inf], 1.0),  # the 95th position is the last 1.0 (numpy: NaN)
     ([1.0] * 19 + [math.inf] * 2, math.inf),  # it is the first inf
@@ -204,6 +225,71 @@ def test_the_scenarios_own_leg_failing_is_infeasible(failed):
     assert scoring.constraints(old)["diverged"] == 1.0
 
 
+# paper_nominal (the ideal leg, no safety limits enforced) with unbounded torque and the
+# observers' scalar b0 below the leg's (the inertia mode's is [0.313, 3.50]): a loop gain
+# above the design's, which nothing stops from diverging
+def diverging(folder, b0: str) -> Path:
+    path = folder / "diverging.yaml"
+    path.write_text("exo_trajectory:\n  ros__parameters:\n    duration: 0.5\n"
+                    "exo_controller:\n  ros__parameters:\n"
+                    f"    torque_limit: [1.0e9, 1.0e9]\n    b0_mode: scalar\n    b0: {b0}\n",
+                    encoding="utf-8")
+    return path
+
+
+def test_a_diverged_patient_is_inf_in_every_objective_and_constraint(tmp_path):
+    """With b0 a third of the leg's, two of three patients diverge (their figures are
+    NaN): +inf, never NaN, which optuna refuses as a constraint."""
+    params = diverging(tmp_path, "[0.1, 1.2]")
+    settings = tune.TuneSettings("pd_adrc", scoring.Population.sample(3, 1), 1, tmp_path,
+                                 scenario="paper_nominal", params_files=(params,))
+    legs, ids = tune._legs(settings)
+    evaluation = scoring.evaluate(scoring.TrialTask("pd_adrc", settings.recipe(), ids, legs,
+                                                    settings.every))
+    # p000002 and the scenario's own leg do not (not within 0.5 s)
+    assert evaluation["diverged"] == ["p000000", "p000001"]
+    assert [evaluation[name] for name in tune.OBJECTIVES] == [math.inf, math.inf]
+    constraints = scoring.constraints(evaluation)
+    assert constraints["torque"] == math.inf and constraints["diverged"] == 2.0
+    assert math.isfinite(constraints["stability"])  # the scenario's own leg, linearised
+    assert "a diverged patient counts as at it throughout" in scoring.reasons(evaluation)[0]
+
+
+def test_a_study_whose_patients_diverge_completes_and_resumes(tmp_path):
+    """With b0 a thirtieth of the leg's every patient diverges, whatever the gains: the
+    trials are infeasible, never failed, and the resumed study's TPE (from the third
+    trial on here) samples from their +inf constraints."""
+    params, out = diverging(tmp_path, "[0.01, 0.1]"), tmp_path / "out"
+
+    def diverging_study(trials):
+        return exo("tune", "--controller", "pd_adrc", "--scenario", "paper_nominal",
+                   "--population", "3", "--seed", "1", "--trials", str(trials),
+                   "--batch", "1", "--params-file", str(params), "--out", str(out))
+
+    first_two = diverging_study(2)
+    assert first_two.returncode == 1 and "no feasible trial" in first_two.stderr, \
+        first_two.stderr
+    resumed = diverging_study(3)
+    assert resumed.returncode == 1 and "2 of 3 trials done" in resumed.stdout, resumed.stderr
+    rows = table(out / "trials.csv")
+    assert [row["state"] for row in rows] == ["COMPLETE"] * 3
+    for row in rows:
+        assert row["constraint_diverged"] == "4.0"  # the three patients and the own leg
+        for name in ("rmse_p95", "tv_u_p95", "constraint_torque"):
+            assert row[name] == "inf"
+
+
+def test_a_study_stored_in_the_earlier_format_is_refused(short, tmp_path):
+    """Format 1 scored a diverged patient's time at the limit NaN (or a neighbour's) and
+    kept PID's Tt: its trials are not this exo-adrc's."""
+    settings = tune.TuneSettings("pd_adrc", scoring.Population.sample(3, 1), 4, tmp_path,
+                                 params_files=(short,), batch=int(BATCH))
+    stored = tune.open_study(settings, log=lambda line: None).optuna_study
+    stored.set_user_attr("identity", {**stored.user_attrs["identity"], "format": 1})
+    with pytest.raises(UsageError, match="the study's format"):
+        tune.open_study(settings, log=lambda line: None)
+
+
 def test_resuming_after_an_enqueued_trial_never_asked(first, short, tmp_path):
     """The process died between enqueue_trial and ask(): a WAITING trial is left, which
     optuna refuses to tell; opening the study again fails it, and the finished trials are
@@ -238,5 +324,35 @@ def test_best_yaml_repeats_the_unsearched_settings_the_gains_depend_on(first):
     assert parameters["b0"] == [0.313262, 3.495754]
     assert parameters["eso"]["discretization"] == "zoh"
     assert "bandwidth" in parameters["eso"]
-    assert "pid.tracking_time" in tune.SPACES["pid"].kept
     assert "sm.switching" in tune.SPACES["sm_adrc"].kept
+    assert "pid.tracking_time" not in tune.SPACES["pid"].kept  # a gain: tracking_time()
+
+
+def _pid_parameters(factor_kp: float, factor_ki: float, factor_kd: float) -> dict:
+    """The PID space's parameters at each gain's default times its factor."""
+    defaults = {name: default_of(LAW_PARAM_SPECS, f"pid.{name}") for name in ("kp", "ki", "kd")}
+    factors = {"kp": factor_kp, "ki": factor_ki, "kd": factor_kd}
+    return {**{f"{name}_{joint}": value * factors[name] for name, pair in defaults.items()
+               for joint, value in zip(JOINTS, pair, strict=True)},
+            "w0_hip": 160.0, "w0_knee": 160.0}
+
+
+@pytest.mark.parametrize("factors", [(1.0, 1.0, 1.0), (20.0, 20.0, 20.0), (1.0, 20.0, 1.0),
+                                     (0.05, 1.0, 20.0), (20.0, 0.05, 0.05)])
+def test_pids_tracking_time_follows_its_sampled_gains(factors):
+    """Tt = sqrt(Ti Td), Ti = kp / ki, Td = kd / kp (Astrom & Hagglund), as the law's
+    default 0.07 s follows it from the default gains (0.0707 s, rounded)."""
+    gains = tune.SPACES["pid"].gains(_pid_parameters(*factors))
+    for kp, ki, kd, tt in zip(gains["pid.kp"], gains["pid.ki"], gains["pid.kd"],
+                              gains["pid.tracking_time"], strict=True):
+        assert tt == pytest.approx(math.sqrt((kp / ki) * (kd / kp)), rel=1e-12)
+    _, ki_factor, kd_factor = factors
+    assert gains["pid.tracking_time"] == pytest.approx(
+        [tt * math.sqrt(kd_factor / ki_factor)
+         for tt in default_of(LAW_PARAM_SPECS, "pid.tracking_time")], rel=0.02)
+
+
+def test_pids_tracking_time_without_an_integral_or_a_derivative_is_the_default():
+    default = default_of(LAW_PARAM_SPECS, "pid.tracking_time")[0]
+    assert spaces.tracking_time(5580.0, 0.0, 228.0, default) == default
+    assert spaces.tracking_time(5580.0, 45600.0, 0.0, default) == default

@@ -1,7 +1,7 @@
 # Two commands: `make demo` and `make test`. Both set up .venv first.
 # `make test-fast` runs the tests that start no ROS process (not marked `ros`), in two
-# pytest-xdist workers; a tripwire
-# (tests/tripwire) fails any process of that run that initialises a ROS context and lists it.
+# pytest-xdist workers, with 100 examples per safety-invariant machine (2000 in make test);
+# a tripwire (tests/tripwire) fails any process of that run that initialises a ROS context and lists it.
 # `make colcon` builds the project as the ROS 2 package exo_adrc with colcon (from PyPI) in
 # build/colcon/ and checks its installed executables (tools/colcon.sh).
 PYTHON ?= python3
@@ -28,7 +28,7 @@ test: $(STAMP)
 TRIPWIRE := $(abspath $(VENV)/ros-tripwire.log)
 test-fast: $(STAMP)
 	rm -f $(TRIPWIRE)
-	EXO_ROS_TRIPWIRE=$(TRIPWIRE) PYTHONPATH=$(abspath tests/tripwire) \
+	EXO_ROS_TRIPWIRE=$(TRIPWIRE) PYTHONPATH=$(abspath tests/tripwire) EXO_INVARIANT_EXAMPLES=100 \
 	    $(BIN)/python -m pytest -q -m "not ros" -n 2; status=$$?; \
 	if [ -s $(TRIPWIRE) ]; then echo "ROS started in make test-fast:"; cat $(TRIPWIRE); exit 1; fi; \
 	exit $$status

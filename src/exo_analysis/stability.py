@@ -258,13 +258,14 @@ def closed_loop_matrix(ad: np.ndarray, bd: np.ndarray, jacobians, lag=(0.0, 0.0)
 def operating_state(controller: AdrcController, reference, torque) -> tuple:
     """The controller's state on the reference: each observer at (yd, yd', f*) with f* the
     disturbance it would estimate while the leg follows the reference under ``torque``
-    (an Euler observer's delayed measurement at yd too)."""
+    (an Euler observer's delayed measurement at yd too), the law's request that torque."""
     yd1, dyd1, ddyd1, yd2, dyd2, ddyd2 = reference
     v1, v2 = controller.acceleration_input(torque[0], torque[1], yd2)
     state = list(controller.state())
     state[:9] = [yd1, dyd1, ddyd1 - v1, yd2, dyd2, ddyd2 - v2, yd2, torque[0], torque[1]]
-    if controller.observers[0].discretization == "euler":  # y(k-1), last in state()
-        state[-2:] = [yd1, yd2]
+    state[-2:] = torque  # what the law asked for: the torque, nothing falls short
+    if controller.observers[0].discretization == "euler":  # y(k-1), before the request
+        state[-4:-2] = [yd1, yd2]
     return tuple(state)
 
 

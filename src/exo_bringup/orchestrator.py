@@ -323,6 +323,8 @@ class _GraphRun:
             "safety_fault": status["safety_fault"],
             "refused_messages": {"exo_controller": status["refused_messages"],
                                  "exo_metrics": summary["refused_messages"]},
+            "refused_changes": status["refused_changes"],
+            "velocity_estimated_samples": status["velocity_estimated_samples"],
             # the run's samples each node published (once each), against which the bag's
             # and the metrics node's are counted
             "published_samples": {"/joint_states": timing.pop("published_samples"),

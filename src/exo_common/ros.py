@@ -110,13 +110,15 @@ def _plain(value):
     return list(value) if hasattr(value, "typecode") else value
 
 
-def declare_from_specs(node, specs: tuple[ParamSpec, ...], on_change=None) -> dict:
+def declare_from_specs(node, specs: tuple[ParamSpec, ...], on_change=None,
+                       on_refused=None) -> dict:
     """Declare every parameter and return {name: value}.
 
     The validating callback is registered before the declarations so parameter
     file overrides are checked too. ``on_change(name, value)`` is called for
     accepted run-time changes of writable parameters; it may raise
-    ParameterError to refuse.
+    ParameterError to refuse. ``on_refused(reason)`` is told every run-time change
+    refused here (out of its spec, or by ``on_change``), with the reason the caller gets.
     """
     by_name = {spec.name: spec for spec in specs}
     declared = {"done": False}
@@ -129,6 +131,8 @@ def declare_from_specs(node, specs: tuple[ParamSpec, ...], on_change=None) -> di
                 for name, value in accepted:
                     on_change(name, value)
         except ParameterError as err:
+            if declared["done"] and on_refused is not None:
+                on_refused(str(err))
             return SetParametersResult(successful=False, reason=str(err))
         return SetParametersResult(successful=True)
 

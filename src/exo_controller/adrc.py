@@ -17,25 +17,40 @@ The ADRC laws ask for an acceleration v; ``b0_mode`` turns it into torque:
              (M_hat(q)^-1 u)_i, which decouples the hip/knee inertia coupling.
 
 computed_torque and pid give torque directly; the ESO input is the same under every law.
-The torque is clamped to +-torque_limit and the ESO is always driven by the torque
-actually applied (after the clamp; in the graph, the torque the plant reports it applied,
-which differs when a command missed its tick).
+Each law's torque is clamped to +-torque_limit (what it answers alone, its saturation
+counted), and the last thing done to every answer is one clamp to +-torque_limit, after
+the handover of a switch below. The ESO is always driven by the torque actually applied
+(after the clamp; in the graph, the torque the plant reports it applied, which differs
+when a command missed its tick or a drive limited it).
 
 The nominal model (``nominal_model.*``) defaults to the plant's Table I values, so the
 controller knows the leg exactly unless told otherwise; ``nominal_mismatch.mass``,
 ``.com`` and ``.inertia`` scale its [thigh, shank] m, r and I by a percentage, relative to
 ``nominal_model.*`` (so relative to the plant's values unless nominal_model is set).
 
-A switch keeps the observers and starts the new law's own states (integrals) at zero.
-With ``switch.blend_time`` T > 0 the torque then moves linearly from the old law's to the
-new law's: both laws are computed, the old one's states going on, and the answer at time
-tau after the last sample answered by the old law alone is
-u = u_old + min(1, tau / T) (u_new - u_old), each law's torque clamped first. A switch
-before the first sample (nothing answered yet) or with T = 0 acts at once. A switch
-during a blend blends from where that blend was: u_old is then the law it was blending
-to, plus the difference between the blend's last answer and that law's own torque then,
-which decays linearly to zero over the new blend (the law before it is no longer
-computed).
+A switch keeps the observers and starts the new law's own states (integrals) at zero. It
+hands over bumplessly (the initial-offset method of bumpless transfer): at the first
+sample k0 the new law answers, the old arrangement (the law in force, with the handover of
+any switch before it) is computed once more, and the difference h = old - new of the two
+answers alone, h0, is added to the new law's torque, shrinking to zero by a fixed
+decrement per sample, delta = min(BUMPLESS_STEP, |h0| dt / T), T = ``switch.blend_time``:
+
+    u(k) = clamp(u_new(k) + h(k)),   h(k) = h(k-1) moved towards 0 by delta, h(k0 - 1) = h0
+
+so the handover lasts about T (a straight line from the old answer to the new law's) and
+never moves the answer by more than BUMPLESS_STEP per sample of its own: with T = 0 it is
+as fast as that bound allows. The step a switch itself causes at k0, the answer less the
+old arrangement's, is at most delta <= BUMPLESS_STEP, however switches follow one another
+(a switch during a handover starts from that handover's answer). A switch before the first
+sample (nothing answered yet) chooses the starting law and causes no step; a switch back
+to the law that answered last, before the next sample, cancels the pending one.
+
+Anti-windup: each law is told, per joint, the ``shortfall`` of the torque the leg got
+against what the law (with the handover) asked for at the sample before, applied(k) -
+(u_law(k-1) + h(k-1)), and the part of it the controller's own clamp made, ``clipped``.
+pid back-calculates on the shortfall (so a drive limit below torque_limit, or a handover,
+cannot wind it up); st_adrc holds its integral while clipped (conditional integration).
+Both are 0 at the first sample of a law.
 
 compute() rules: the first call after reset() initialises each observer at
 the measured position (zero velocity and disturbance estimates); dt > 0
@@ -64,10 +79,13 @@ from exo_plant.model import MODEL_PARAM_SPECS, ExoskeletonModel, PlantParams
 from .errors import DivergenceError, NonFiniteInputError, TimeWentBackwardsError
 from .eso import DISCRETIZATIONS, DiscreteESO
 from .laws import CONTROLLER_TYPES, LAW_FIELDS, LAW_PARAM_SPECS, LAWS
-from .laws.law import pair_spec
+from .laws.law import NO_SHORTFALL, pair_spec
 
 B0_MODES = ("scalar", "inertia")
 LIMITLESS = 1e9  # the torque limit of linear_part(): none that binds
+# N m: the most a switch may move the answer by at one sample of its own (SPEC section 10's
+# bumpless bound): 1/6 of the knee's 30 N m limit on clinical_stride
+BUMPLESS_STEP = 5.0
 
 GAIN_PARAM_SPECS = (
     # inertia: the stable default (exo stability); scalar, with b0 below, is the paper's
@@ -200,23 +218,31 @@ class ControllerConfig(ParamsConfig):
     @classmethod
     def from_resolved(cls, r: dict) -> "ControllerConfig":
         gains = AdrcGains.from_resolved(r)
-        check_observer_stability(gains, r["dt"])
+        check_discrete_stability(gains, r["dt"])
         nominal = PlantParams(**{s.name.removeprefix("nominal_model."): r[s.name]
                                  for s in NOMINAL_MODEL_PARAM_SPECS})
         mismatch = {name: r[f"nominal_mismatch.{name}"] for name in MISMATCHED}
         return cls(r["controller_type"], r["dt"], gains, mismatched_model(nominal, mismatch))
 
 
-def check_observer_stability(gains: AdrcGains, dt: float) -> None:
-    """Refuse (ParameterError) a forward-Euler observer that is unstable at period dt.
+def check_discrete_stability(gains: AdrcGains, dt: float) -> None:
+    """Refuse (ParameterError) gains whose discrete parts are unstable at period dt.
 
-    Its poles are at 1 - w0 dt, so w0 dt >= 1 diverges; the ZOH observer's poles
-    exp(-w0 dt) are stable for every w0 > 0.
+    A forward-Euler observer's estimation error obeys e(k) = (I + dt (A - L C)) e(k-1),
+    whose three eigenvalues are 1 - w0 dt: stable for 0 < w0 dt < 2 (oscillating beyond 1);
+    the ZOH observer's, exp(-w0 dt), are stable for every w0 > 0. PID's explicit
+    back-calculation I(k) = I(k-1) + (dt / Tt) (applied - v(k-1)) has its pole at
+    1 - dt / Tt while saturated: Tt >= dt keeps it in [0, 1) (no ringing).
     """
-    if gains.eso_discretization == "euler" and max(gains.eso_bandwidth) * dt >= 1.0:
+    largest = max(gains.eso_bandwidth) * dt
+    if gains.eso_discretization == "euler" and largest >= 2.0:
         raise ParameterError("eso.bandwidth", "with eso.discretization euler, expected "
-                             "w0 * dt < 1 (its poles are at 1 - w0 dt), got w0 * dt = "
-                             f"{max(gains.eso_bandwidth) * dt:g}")
+                             "w0 * dt < 2 (the observer's poles are at 1 - w0 dt), got "
+                             f"w0 * dt = {largest:g}")
+    if min(gains.pid_tracking_time) < dt:
+        raise ParameterError("pid.tracking_time", f"expected >= the period {dt:g} s (the "
+                             "back-calculation's pole is at 1 - dt / Tt), got "
+                             f"{list(gains.pid_tracking_time)}")
 
 
 class AdrcController:
@@ -233,12 +259,12 @@ class AdrcController:
         nominal model's fields are arrays, one element per leg (exo_sim.batch), and so are
         the torque and ``saturated_ticks``; compute() then raises for no non-finite value
         but sets ``finite_torque``, which legs' law torque was finite before the clamp (a
-        diverged leg's, which the batch engine tracks, was not). The blend of a switch is
-        scalar only (a batch runs one law)."""
+        diverged leg's, which the batch engine tracks, was not). The handover of a switch
+        is scalar only (a batch runs one law)."""
         self.gains = gains.validate()
         self.period = dt
         if dt is not None:
-            check_observer_stability(gains, dt)
+            check_discrete_stability(gains, dt)
         self.nominal = ExoskeletonModel(nominal_model, ops)
         self._checks_finite = not ops.array
         self._clip, self._isfinite = ops.clip, ops.isfinite
@@ -250,7 +276,7 @@ class AdrcController:
                           DiscreteESO(gains.eso_bandwidth[1], gains.eso_discretization))
         self._inertia = gains.b0_mode == "inertia"
         self._started = False
-        self._outgoing = None  # no blend before the first law (reset() says what these are)
+        self._outgoing = None  # no handover before the first law (reset() says what these are)
         self.controller_type = self.law = None
         self.switch(controller_type)
         self.reset()
@@ -261,34 +287,41 @@ class AdrcController:
 
     def reset(self) -> None:
         """Forget observer state, torque history and the law's own states; the law is
-        kept, a blend in progress ends."""
+        kept, a handover in progress ends."""
         self._started = False
         self.torque = (0.0, 0.0)
         self._q2_previous = 0.0  # knee angle when the last torque began to act
         self.saturated_ticks = [0, 0]
         self.law.reset()
-        self._outgoing = None  # the law a blend moves away from
-        self._blend_elapsed = 0.0
-        self._blend_offset = (0.0, 0.0)  # what a blend switched from added to it (decaying)
-        self._in_force_torque = (0.0, 0.0)  # during a blend, the law in force's own torque
-        self.outgoing_torque = None  # what a blend moves away from, at the last sample
+        self._end_handover()
+
+    def _end_handover(self) -> None:
+        self._outgoing = None  # the law a switch pending at the next sample moves away from
+        self._handover = None  # (h1, h2): added to the law's torque while handing over
+        self._decrement = (0.0, 0.0)  # |h| shrinks by this per sample
+        self.outgoing_torque = None  # the old arrangement's answer alone, at a switch's k0
+        self._intended = None  # (u_law + h) asked for at the last sample: the anti-windup's
 
     def retune(self, parameter: str, value) -> None:
         """Change one gain by its parameter name (e.g. ``pd.kp``) from the next tick.
 
         The observers and the laws' own states are kept; a new ``eso.bandwidth`` changes
         the observers' gains. Raises ParameterError (nothing changed) for an invalid
-        value, a bandwidth that makes an Euler observer unstable at the controller's
-        period, or a read-only one (``b0_mode``, ``eso.discretization``, ``torque_limit``).
+        value, gains unstable at the controller's period (check_discrete_stability), a
+        read-only one (``b0_mode``, ``eso.discretization``, ``torque_limit``) or ``b0``
+        with ``b0_mode: inertia`` (which does not use it).
         """
         fields_by_param = {p: f for f, p in GAIN_PARAMETERS.items()}
         if parameter in READ_ONLY_GAINS or parameter not in fields_by_param:
             raise ParameterError(parameter, "cannot be changed while running")
+        if parameter == "b0" and self._inertia:
+            raise ParameterError("b0", "is not used with b0_mode: inertia (the torque is "
+                                 "M_hat(q) v); it takes effect only with b0_mode: scalar")
         field = fields_by_param[parameter]
         gains = replace(self.gains, **{field: tuple(value) if isinstance(value, list)
                                        else value}).validate()
         if self.period is not None:
-            check_observer_stability(gains, self.period)
+            check_discrete_stability(gains, self.period)
         self.gains = gains
         for law in self._laws.values():
             law.gains = gains
@@ -300,18 +333,21 @@ class AdrcController:
         analysis, which differentiates compute() through it): the hip and knee observers'
         (z1, z2, z3), the knee angle the last torque began to act at, the torque returned
         last, then the law's own states (pid: its [hip, knee] integrals; st_adrc: its
-        [hip, knee] w; none for the others), and last, with ``eso.discretization: euler``,
-        the observers' delayed measurements y(k-1). A blend in progress is not part of
-        it."""
+        [hip, knee] w; none for the others), with ``eso.discretization: euler`` the
+        observers' delayed measurements y(k-1), and last the [hip, knee] torque the law
+        asked for at the last sample (with a handover; the anti-windup compares the next
+        applied torque with it; the torque returned last at a law's first sample). A
+        handover in progress is not part of it."""
         hip, knee = self.observers
         delayed = (() if self._zoh else
                    (hip.delayed_measurement, knee.delayed_measurement))
+        intended = self.torque if self._intended is None else self._intended
         return (hip.z1, hip.z2, hip.z3, knee.z1, knee.z2, knee.z3, self._q2_previous,
-                *self.torque, *self.law.state(), *delayed)
+                *self.torque, *self.law.state(), *delayed, *intended)
 
     def set_state(self, state) -> None:
-        """Take a :meth:`state` back; the observers count as started, a blend in progress
-        ends."""
+        """Take a :meth:`state` back; the observers count as started, a handover in
+        progress ends."""
         hip, knee = self.observers
         own = 9 + len(self.law.state())
         self.law.set_state(state[9:own])
@@ -320,12 +356,13 @@ class AdrcController:
         hip.z1, hip.z2, hip.z3, knee.z1, knee.z2, knee.z3, self._q2_previous = state[:7]
         self.torque = (state[7], state[8])
         self._started = True
-        self._outgoing = None
+        self._end_handover()
+        self._intended = (state[-2], state[-1])
 
     def linear_part(self) -> tuple["AdrcController", str]:
         """A copy of this controller to linearise, and what it is in words.
 
-        Without torque limit (so pid's anti-windup never acts), each law computing its
+        Without torque limit (so no anti-windup acts), each law computing its
         equivalent linear part: sm_adrc's switching function as s / phi, st_adrc's
         k1 |s|^(1/2) sign(s) and k2 sign(s) as their secant slopes over st.boundary_layer
         (see each law's module). The copy starts from this controller's state()."""
@@ -339,24 +376,23 @@ class AdrcController:
     def switch(self, controller_type: str) -> bool:
         """Change the law from the next compute(); True if it changed (switching to the
         law in force changes nothing). The observers are kept, the new law's own states
-        start at zero, and once the observers run the torque blends from the old law's
-        (module docstring)."""
+        start at zero, and once the observers run the torque is handed over from the old
+        arrangement's (module docstring)."""
         law = self._laws.get(controller_type)
         if law is None:
             raise ParameterError("controller_type", "expected one of "
                                  + ", ".join(repr(c) for c in CONTROLLER_TYPES)
                                  + f", got {controller_type!r}")
+        self.outgoing_torque = None  # set again by the handover this switch starts
         if law is self.law:
             return False
-        law.reset()
-        # switched during a blend: go on from its last answer, not from the law it was
-        # blending to (the answer would jump by the rest of that blend)
-        self._blend_offset = ((self.torque[0] - self._in_force_torque[0],
-                               self.torque[1] - self._in_force_torque[1])
-                              if self._outgoing is not None else (0.0, 0.0))
-        self._outgoing = self.law if self._started else None
-        self._blend_elapsed = 0.0
-        self.outgoing_torque = None
+        if law is self._outgoing:  # back to the law that answered last: nothing pending
+            self._outgoing = None
+        else:
+            law.reset()
+            if self._outgoing is None and self._started:
+                self._outgoing = self.law
+        self._intended = None  # the new law asked for nothing yet
         self.law = law
         # an ADRC law's v (converted by b0_mode in compute()), or None for a torque law
         self._acceleration = law.acceleration if law.acceleration_law else None
@@ -365,8 +401,8 @@ class AdrcController:
 
     @property
     def blending(self) -> bool:
-        """A blend from the old law's torque is in progress."""
-        return self._outgoing is not None
+        """A switch's handover is pending or in progress."""
+        return self._outgoing is not None or self._handover is not None
 
     def acceleration_input(self, u1: float, u2: float, q2: float) -> tuple[float, float]:
         """v, the ESO's input b0 u (scalar) or M_hat(q)^-1 u (inertia), for torque u
@@ -386,7 +422,7 @@ class AdrcController:
         the torque that acted over the period up to this sample, as the plant
         reports it; by default the torque this controller returned last (they
         differ when a command missed its tick). See the module docstring for
-        the rules on dt, NaN, the first call and a blend.
+        the rules on dt, NaN, the first call, a switch and the anti-windup.
         """
         yd1, dyd1, ddyd1, yd2, dyd2, ddyd2 = reference
         a1, a2 = self.torque if applied is None else applied
@@ -412,10 +448,20 @@ class AdrcController:
             self._started = True
             dt = 0.0  # the observers took no step: the law integrates nothing
         g = self.gains
+        lim1, lim2 = g.torque_limit
+        clip = self._clip
+        intended = self._intended
+        if intended is None:
+            shortfall = clipped = NO_SHORTFALL
+        else:
+            i1, i2 = intended
+            t1, t2 = self.torque
+            shortfall = (a1 - i1, a2 - i2)
+            clipped = (t1 - i1, t2 - i2)
         # the law in force, as _law_torque does it, inline: a call is 7 % of a tick
         acceleration = self._acceleration
         if acceleration is not None:
-            v1, v2 = acceleration(hip, knee, reference, dt)
+            v1, v2 = acceleration(hip, knee, reference, dt, shortfall, clipped)
             if self._inertia:
                 m11, m12, m22 = self.nominal.inertia(q2)
                 u1, u2 = m11 * v1 + m12 * v2, m12 * v1 + m22 * v2
@@ -423,28 +469,37 @@ class AdrcController:
                 b0 = g.b0
                 u1, u2 = v1 / b0[0], v2 / b0[1]
         else:
-            u1, u2 = self.law.torque(q1, q2, hip, knee, reference, dt)
+            u1, u2 = self.law.torque(q1, q2, hip, knee, reference, dt, shortfall, clipped)
         if self._checks_finite:
             if not math.isfinite(u1 + u2):
                 raise self._diverged(self.law)
         else:  # many legs: which legs' torque is finite before the clamp (exo_sim.batch)
             self.finite_torque = self._isfinite(u1 + u2)
-        lim1, lim2 = g.torque_limit
-        clip, ticks = self._clip, self.saturated_ticks
-        clamped1, clamped2 = clip(u1, -lim1, lim1), clip(u2, -lim2, lim2)
-        ticks[0] = ticks[0] + (clamped1 != u1)  # a bool (or one per leg) counts 0 or 1
-        ticks[1] = ticks[1] + (clamped2 != u2)
-        u1, u2 = clamped1, clamped2
+        ticks = self.saturated_ticks
+        alone1, alone2 = clip(u1, -lim1, lim1), clip(u2, -lim2, lim2)
+        ticks[0] = ticks[0] + (alone1 != u1)  # a bool (or one per leg) counts 0 or 1
+        ticks[1] = ticks[1] + (alone2 != u2)
         if self._outgoing is not None:
-            u1, u2 = self._blend(u1, u2, q1, q2, reference, dt)
+            self._start_handover(alone1, alone2, q1, q2, reference, dt)
+        if self._handover is not None:
+            self._shrink_handover()
+        handover = self._handover
+        if handover is None:
+            self._intended = (u1, u2)
+            answer = (alone1, alone2)  # the one clamp of the answer
+        else:
+            h1, h2 = handover
+            self._intended = (u1 + h1, u2 + h2)
+            # the one clamp of the answer, after the handover
+            answer = (clip(alone1 + h1, -lim1, lim1), clip(alone2 + h2, -lim2, lim2))
         self._q2_previous = q2
-        self.torque = (u1, u2)
-        return self.torque
+        self.torque = answer
+        return answer
 
     def _law_torque(self, law, q1: float, q2: float, reference,
                     dt: float) -> tuple[float, float]:
-        """``law``'s torque before the clamp (DivergenceError if it is not finite), for the
-        law a blend moves away from; compute() does the same inline for the law in force."""
+        """``law``'s torque alone (clamped; DivergenceError if it is not finite), for the
+        old arrangement of a switch; compute() does the same inline for the law in force."""
         hip, knee = self.observers
         if law.acceleration_law:
             v1, v2 = law.acceleration(hip, knee, reference, dt)
@@ -458,7 +513,8 @@ class AdrcController:
             u1, u2 = law.torque(q1, q2, hip, knee, reference, dt)
         if not math.isfinite(u1 + u2):
             raise self._diverged(law)
-        return u1, u2
+        lim1, lim2 = self.gains.torque_limit
+        return max(-lim1, min(lim1, u1)), max(-lim2, min(lim2, u2))
 
     def _diverged(self, law) -> DivergenceError:
         hip, knee = self.observers
@@ -467,23 +523,32 @@ class AdrcController:
             f"{(hip.z1, hip.z2, hip.z3)}, knee z = {(knee.z1, knee.z2, knee.z3)}); "
             "reset() is required")
 
-    def _blend(self, u1: float, u2: float, q1: float, q2: float, reference,
-               dt: float) -> tuple[float, float]:
-        """The answer during a blend, from the new law's clamped torque u."""
+    def _start_handover(self, new1: float, new2: float, q1: float, q2: float, reference,
+                        dt: float) -> None:
+        """At a switch's first sample: h0 = the old arrangement's answer alone less the new
+        law's (``new``, clamped), and the decrement that brings it to 0 over the blend."""
         o1, o2 = self._law_torque(self._outgoing, q1, q2, reference, dt)
         lim1, lim2 = self.gains.torque_limit
-        # clamped as the law in force is; its saturation is not the answer's, not counted
-        o1, o2 = max(-lim1, min(lim1, o1)), max(-lim2, min(lim2, o2))
-        self._blend_elapsed += dt
-        blend_time = self.gains.switch_blend_time
-        share = self._blend_elapsed / blend_time if blend_time > 0.0 else 1.0
-        if share >= 1.0:
-            self._outgoing = None
-            self.outgoing_torque = (o1, o2)
-            return u1, u2
-        rest = 1.0 - share  # of the blend this one was switched from, if any
-        o1 += rest * self._blend_offset[0]
-        o2 += rest * self._blend_offset[1]
+        if self._handover is not None:  # switched during a handover: from its answer
+            self._shrink_handover()
+        if self._handover is not None:
+            h1, h2 = self._handover
+            o1, o2 = max(-lim1, min(lim1, o1 + h1)), max(-lim2, min(lim2, o2 + h2))
+        self._outgoing = None
         self.outgoing_torque = (o1, o2)
-        self._in_force_torque = (u1, u2)
-        return o1 + share * (u1 - o1), o2 + share * (u2 - o2)
+        h1, h2 = o1 - new1, o2 - new2
+        if h1 == 0.0 and h2 == 0.0:
+            self._handover = None
+            return
+        blend_time = self.gains.switch_blend_time
+        share = dt / blend_time if blend_time > 0.0 else math.inf
+        self._handover = (h1, h2)
+        self._decrement = (min(BUMPLESS_STEP, abs(h1) * share),
+                           min(BUMPLESS_STEP, abs(h2) * share))
+
+    def _shrink_handover(self) -> None:
+        """h moves towards 0 by the decrement; the handover ends when both reach it."""
+        (h1, h2), (d1, d2) = self._handover, self._decrement
+        h1 = h1 - d1 if h1 > d1 else (h1 + d1 if h1 < -d1 else 0.0)
+        h2 = h2 - d2 if h2 > d2 else (h2 + d2 if h2 < -d2 else 0.0)
+        self._handover = None if h1 == 0.0 and h2 == 0.0 else (h1, h2)

@@ -11,21 +11,25 @@ controller does with it, in this order:
    latched at and ``SAFE_OFF`` at every later one (a pending law switch waits for ever);
 5. a law switch is pending: the law changes, the torque is computed, ``SWITCHED``;
    ``torque_step`` is the step the switch itself caused: the torque answered less what the
-   old law alone would have answered at this sample (computed by the controller's blend;
-   small with a ``switch.blend_time``, the whole jump without one). A switch before the
-   first sample steps from zero; a switch to the law in force causes no step;
+   old arrangement alone would have answered at this sample (computed by the controller's
+   handover: at most exo_controller.adrc.BUMPLESS_STEP per joint, |h0| dt / T with a
+   ``switch.blend_time`` T). A switch before the first sample chooses the starting law
+   and, like a switch to the law in force, causes no step;
 6. otherwise the torque is computed: ``ANSWERED``.
 
 The torque of an answer is ``torque``; the period of the computation is the time since
 the sample answered before it (dt in lockstep). A computation that raises
 NonFiniteInputError or DivergenceError gives ``FAILED``, the exception in ``error`` and
 the sample unanswered (a repeated sample is computed again; a switch made stays pending,
-so it is reported with the answer that succeeds).
+so it is reported with the answer that succeeds). A non-finite measured velocity fails the
+same way, before the safety monitor sees it (a NaN compares false with every limit).
 
 Codes are small ints; from ``FAILED`` on the sample was new and its reference there.
 Nothing here reads a clock, logs or allocates beyond the controller's own tuples.
 """
 from __future__ import annotations
+
+import math
 
 from .adrc import AdrcController
 from .errors import DivergenceError, NonFiniteInputError
@@ -54,8 +58,7 @@ class AnswerRules:
         self.torque = ZERO_TORQUE  # the answer to last_index
         self.torque_step = ZERO_TORQUE  # of the last switch: the step it caused
         self.pending_law: str | None = None
-        # a switch made but not yet reported: (law changed, torque answered before it)
-        self._switched: tuple[bool, tuple[float, float]] | None = None
+        self._switched: bool | None = None  # a switch made, not yet reported: law changed
         self.error: Exception | None = None  # why the last FAILED failed
         self._latched = False
         # limits not enforced (a read-only parameter) never latch: nothing to check
@@ -76,6 +79,9 @@ class AnswerRules:
             return REPEAT if index == last >= 0 else BACKWARDS
         if reference is None:
             return WAIT
+        if not math.isfinite(v1 + v2):  # compute() checks every other input itself
+            self.error = NonFiniteInputError(f"non-finite velocity ({v1!r}, {v2!r})")
+            return FAILED
         dt = self.dt
         allowed = self._torque_allowed
         if allowed is not None and not allowed(index * dt, q1, q2, v1, v2):
@@ -87,12 +93,10 @@ class AnswerRules:
             return FAULTED
         law = self.pending_law
         if law is not None:
-            controller = self.controller
-            before = controller.torque
-            changed = controller.switch(law)
+            changed = self.controller.switch(law)
             self.pending_law = None
             if self._switched is None or changed:  # (a failed sample's switch is kept)
-                self._switched = (changed, before)
+                self._switched = changed
         try:
             # the first computation starts the observers at q and takes no step of dt
             torque = self._compute(q1, q2, reference, (index - last) * dt, applied)
@@ -104,12 +108,10 @@ class AnswerRules:
         self.torque = torque
         if law is None:
             return ANSWERED
-        changed, before = self._switched
+        changed = self._switched
         self._switched = None
         alone = self.controller.outgoing_torque
-        if not changed:
+        if not changed or alone is None:  # the law in force, or nothing answered before
             alone = torque
-        elif alone is None:  # the controller had not started: nothing to blend from
-            alone = before
         self.torque_step = (torque[0] - alone[0], torque[1] - alone[1])
         return SWITCHED

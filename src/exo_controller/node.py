@@ -20,7 +20,11 @@ the torque step the switch itself caused) is reported on /diagnostics. With
 lumped disturbance f in rad/s^2). Gains other than the
 structural ones (``b0_mode``, ``eso.discretization``, ``torque_limit``, the nominal model
 and its mismatch, dt) can be changed the same way, by parameter name (``pid.ki``). A
-refused value leaves the running law untouched.
+refused value leaves the running law untouched; each refusal is logged, reported on
+/diagnostics with its reason and counted in ``~/status`` (``refused_changes``).
+A /joint_states sample without velocities has its speeds estimated from the positions
+(exo_controller.safety.PositionDifference) for the safety monitor's speed limit, counted
+in ``~/status`` (``velocity_estimated_samples``).
 ``~/status`` (std_srvs/Trigger) returns the law, the samples answered and the
 saturated samples per joint and the reference samples it holds as JSON. A computation
 that fails (a diverged observer or law: exo_controller.answer's FAILED) ends the node
@@ -51,13 +55,16 @@ from . import answer
 from .adrc import AdrcController, ControllerConfig
 from .answer import AnswerRules
 from .params import CONTROLLER_NODE_PARAM_SPECS
-from .safety import SafetyMonitor
+from .safety import PositionDifference, SafetyMonitor, speed_window
 
 
 class ControllerNode(Node):
     def __init__(self, **kwargs):
         super().__init__("exo_controller", **kwargs)
-        values = ros.declare_from_specs(self, CONTROLLER_NODE_PARAM_SPECS, self._on_parameter)
+        self.refused_changes = 0  # run-time parameter changes refused
+        self.last_refusal = ""
+        values = ros.declare_from_specs(self, CONTROLLER_NODE_PARAM_SPECS, self._on_parameter,
+                                        self._on_refused)
         self.config = ControllerConfig.from_node_parameters(values)
         self.controller = AdrcController.from_config(self.config)
         self.dt = self.config.dt
@@ -67,6 +74,7 @@ class ControllerNode(Node):
         self.references = ReferenceReader(self.dt_ns, self.get_logger())
         limits, enforce = limits_from_params(values)
         self.safety = SafetyMonitor(limits, enforce)
+        self.speeds = PositionDifference(speed_window(self.dt, limits.velocity_max), self.dt)
         self.rules = AnswerRules(self.controller, self.safety, self.dt)
         self._waiting = None  # newest state sample whose reference has not arrived
         self._encoder = JointStateEncoder(JOINTS)
@@ -98,6 +106,20 @@ class ControllerNode(Node):
             else:
                 self.controller.retune(name, value)
 
+    def _on_refused(self, reason: str) -> None:
+        """A run-time change refused: one line in the log and on /diagnostics, counted."""
+        with self.lock:
+            self.refused_changes += 1
+            self.last_refusal = reason
+        self.get_logger().warning(f"parameter change refused: {reason}")
+        status = DiagnosticStatus(
+            level=DiagnosticStatus.WARN, name="exo_controller: parameters",
+            hardware_id="exo_controller", message=f"change refused: {reason}",
+            values=[KeyValue(key="refused_changes", value=str(self.refused_changes))])
+        report = DiagnosticArray(status=[status])
+        ros.set_stamp(report.header.stamp, max(self.rules.last_index, 0), self.dt_ns)
+        self.diagnostics_pub.publish(report)
+
     # -- data ----------------------------------------------------------------
     def _on_reference(self, data: bytes) -> None:
         chunk = self.references.read(data)
@@ -117,8 +139,9 @@ class ControllerNode(Node):
 
     def _answer(self, sample) -> None:
         index, position, velocity, effort = sample
-        # a driver that sends no velocity gets its positions checked only
-        v1, v2 = velocity if len(velocity) == 2 else (0.0, 0.0)
+        # a driver that sends no velocity: its speeds from the positions, for the speed limit
+        v1, v2 = (velocity if len(velocity) == 2
+                  else self.speeds.speeds(index, position[0], position[1]))
         rules = self.rules
         code = rules.answer(index, position[0], position[1], v1, v2,
                             self.reference.get(index), effort)
@@ -179,6 +202,9 @@ class ControllerNode(Node):
                                         "reason": self.safety.fault}
                                        if self.safety.fault else None),
                       "refused_messages": dict(self.guard.refused),
+                      "refused_changes": {"count": self.refused_changes,
+                                          "last_reason": self.last_refusal or None},
+                      "velocity_estimated_samples": self.speeds.estimated,
                       "refused_references": self.references.refused,
                       "reference_samples_held": len(self.reference)}
         response.success, response.message = True, json.dumps(status)

@@ -204,7 +204,8 @@ class _Loops:
     def answer(self, t: float, u1, u2, finite, before, ticks):
         """The command (u1, u2) clamped, ``finite`` which legs' torque was finite before
         the clamp: zero on a faulted leg; a leg that is not faulted and whose torque was
-        not finite has diverged at ``t`` (where the offline engine raises)."""
+        not finite has diverged at ``t`` (where the offline engine raises), and gets zero
+        from then on (nothing non-finite reaches the integrator)."""
         bad = ~(finite & np.isfinite(u1 + u2))
         if before is not None:
             faulted = self.faulted
@@ -213,6 +214,8 @@ class _Loops:
             u1, u2 = np.where(faulted, 0.0, u1), np.where(faulted, 0.0, u2)
             bad &= ~faulted
         self._diverge(t, bad)
+        if self.diverged.any():
+            u1, u2 = np.where(self.diverged, 0.0, u1), np.where(self.diverged, 0.0, u2)
         return u1, u2
 
     def watch_state(self, t: float, plant: PlantSimulator) -> None:

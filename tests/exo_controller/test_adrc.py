@@ -9,7 +9,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from exo_common.params import ParameterError
-from exo_controller.adrc import AdrcController, AdrcGains, ControllerConfig
+from exo_controller.adrc import BUMPLESS_STEP, AdrcController, AdrcGains, ControllerConfig
 from exo_controller.errors import DivergenceError, NonFiniteInputError, TimeWentBackwardsError
 from exo_controller.eso import DiscreteESO
 from exo_plant.model import ExoskeletonModel, PlantParams
@@ -244,11 +244,11 @@ def test_retune_refuses_invalid_or_structural_changes(parameter, value):
 def test_retune_refuses_a_bandwidth_that_makes_an_euler_observer_unstable():
     gains = replace(AdrcGains(), eso_discretization="euler")
     controller = AdrcController(gains, "pd_adrc", dt=DT)
-    with pytest.raises(ParameterError, match="w0 \\* dt < 1"):
-        controller.retune("eso.bandwidth", [1.0 / DT, 98.0])
+    with pytest.raises(ParameterError, match="w0 \\* dt < 2"):
+        controller.retune("eso.bandwidth", [2.0 / DT, 98.0])
     assert controller.gains == gains
-    controller.retune("eso.bandwidth", [0.9 / DT, 98.0])
-    assert controller.gains.eso_bandwidth == (0.9 / DT, 98.0)
+    controller.retune("eso.bandwidth", [1.9 / DT, 98.0])
+    assert controller.gains.eso_bandwidth == (1.9 / DT, 98.0)
 
 
 @pytest.mark.parametrize("law", LAWS)
@@ -350,8 +350,8 @@ def test_reset_forgets_the_observers_the_torque_and_the_counts_and_keeps_the_law
 
 
 def test_an_unstable_euler_observer_is_refused_when_the_controller_is_made():
-    message = (r"^eso.bandwidth: with eso.discretization euler, expected w0 \* dt < 1 "
-               r"\(its poles are at 1 - w0 dt\), got w0 \* dt = 3$")
+    message = (r"^eso.bandwidth: with eso.discretization euler, expected w0 \* dt < 2 "
+               r"\(the observer's poles are at 1 - w0 dt\), got w0 \* dt = 3$")
     gains = _gains(eso_discretization="euler", eso_bandwidth=(3000.0, 98.0))
     with pytest.raises(ParameterError, match=message):
         AdrcController(gains, "pd_adrc", TEXTBOOK, dt=DT)
@@ -405,9 +405,10 @@ def test_the_state_is_the_observers_q2_the_torque_then_the_laws_own(law, states)
     controller = _running(law)
     hip, knee = controller.observers
     state = controller.state()
-    assert len(state) == 9 + states
+    assert len(state) == 9 + states + 2
     assert state[:9] == (hip.z1, hip.z2, hip.z3, knee.z1, knee.z2, knee.z3, -0.04,
                          *controller.torque)
+    assert state[-2:] == controller._intended  # the law's last request, the anti-windup's
 
 
 REFERENCE = (0.2, 0.3, -1.0, -0.4, -0.5, 2.0)
@@ -485,18 +486,18 @@ def test_the_linear_part_says_what_was_analysed(law, what):
 @pytest.mark.parametrize("law", ["st_adrc", "pid"])
 def test_a_laws_own_states_start_at_zero_when_it_becomes_active(law):
     controller = _running(law)
-    assert controller.state()[9:] != (0.0, 0.0)
+    assert controller.state()[9:11] != (0.0, 0.0)
     controller.switch("pd_adrc")
     controller.compute(0.05, -0.05, STEP, DT)
     controller.switch(law)
-    assert controller.state()[9:] == (0.0, 0.0)
+    assert controller.state()[9:11] == (0.0, 0.0)
 
 
 @pytest.mark.parametrize("law", ["st_adrc", "pid"])
 def test_reset_forgets_the_laws_own_states(law):
     controller = _running(law)
     controller.reset()
-    assert controller.state()[9:] == (0.0, 0.0)
+    assert controller.state()[9:11] == (0.0, 0.0)
 
 
 def test_switching_to_the_law_in_force_changes_nothing():
@@ -506,60 +507,117 @@ def test_switching_to_the_law_in_force_changes_nothing():
     assert controller.state() == state and not controller.blending
 
 
-def _trio(old: str, new: str, blend_time: float, b0_mode: str = "scalar"):
-    """Three controllers run alike up to a switch: one staying on ``old``, one switching
-    to ``new`` at once, one blending over ``blend_time``."""
-    gains = AdrcGains(b0_mode=b0_mode, torque_limit=(1e6, 1e6))
-    trio = [AdrcController(replace(gains, switch_blend_time=t), old) for t in
-            (0.0, 0.0, blend_time)]
+def _q(k: int) -> tuple[float, float]:
+    return 0.1 * math.sin(0.01 * k), -0.1 * math.cos(0.01 * k)
+
+
+def _switched_and_alone(old: str, new: str, blend_time: float, b0_mode: str = "scalar"):
+    """Controllers run alike for 50 samples on ``old``: one then switched to ``new``, one
+    staying on ``old``, and one on ``new`` alone from the switched one's observers (its own
+    states at zero, as a law that becomes active has them)."""
+    gains = AdrcGains(b0_mode=b0_mode, torque_limit=(1e6, 1e6), switch_blend_time=blend_time)
+    switched, staying = AdrcController(gains, old), AdrcController(gains, old)
     for k in range(50):
-        for controller in trio:
-            controller.compute(0.1 * math.sin(0.01 * k), -0.1 * math.cos(0.01 * k), STEP, DT)
-    trio[1].switch(new)
-    trio[2].switch(new)
-    return trio
-
-
-def test_during_a_blend_the_torque_moves_linearly_from_the_old_laws_to_the_new_laws():
-    """u = u_old + (j dt / T)(u_new - u_old) at the j-th sample after the switch, both laws
-    computed on the same observers (all three are given the same applied torque)."""
-    old, new, blended = _trio("pid", "st_adrc", 10 * DT)
-    applied = blended.torque
-    for j in range(1, 16):
-        q = (0.1 * math.sin(0.01 * (49 + j)), -0.1 * math.cos(0.01 * (49 + j)))
-        u_old, u_new = (c.compute(*q, STEP, DT, applied) for c in (old, new))
-        applied = blended.compute(*q, STEP, DT, applied)
-        share = min(1.0, j * DT / (10 * DT))
-        assert applied == pytest.approx(
-            tuple(o + share * (n - o) for o, n in zip(u_old, u_new, strict=True)), rel=1e-12)
-        assert blended.blending == (share < 1.0)
-    assert applied == u_new  # the new law alone from the end of the blend
+        for controller in (switched, staying):
+            controller.compute(*_q(k), STEP, DT)
+    alone = AdrcController(gains, new)
+    state = switched.state()
+    own = len(alone.law.state())
+    alone.set_state(state[:9] + (0.0,) * own + state[9 + own:])
+    switched.switch(new)
+    return switched, staying, alone
 
 
 @pytest.mark.parametrize("old, new, b0_mode", [("pid", "st_adrc", "scalar"),
-                                               ("pd_adrc", "pid", "scalar"),
+                                               ("pid", "pd_adrc", "scalar"),
                                                ("sm_adrc", "computed_torque", "inertia")])
-def test_during_a_blend_the_old_law_goes_on_with_its_own_state(old, new, b0_mode):
-    """The old law's torque (the PID's integral going on) is what a controller staying on
-    it gives."""
-    old, _, blended = _trio(old, new, 10 * DT, b0_mode)
-    applied = blended.torque
-    for j in range(1, 10):
-        q = (0.1 * math.sin(0.01 * (49 + j)), -0.1 * math.cos(0.01 * (49 + j)))
-        u_old = old.compute(*q, STEP, DT, applied)
-        applied = blended.compute(*q, STEP, DT, applied)
-        assert blended.outgoing_torque == u_old
+def test_a_handover_adds_the_old_answer_less_the_new_shrinking_linearly_to_zero(
+        old, new, b0_mode):
+    """At the j-th sample from the switch u = u_new + h0 (1 - j dt / T), h0 = u_old - u_new
+    at the first (each within the bumpless bound per sample here); the new law alone from
+    sample T / dt on. All three are given the same applied torque."""
+    blend = 2.0
+    switched, staying, alone = _switched_and_alone(old, new, blend, b0_mode)
+    applied = switched.torque
+    for j in range(1, 2011):
+        q = _q(49 + j)
+        u_old, u_new = (c.compute(*q, STEP, DT, applied) for c in (staying, alone))
+        applied = switched.compute(*q, STEP, DT, applied)
+        if j == 1:
+            h0 = tuple(o - n for o, n in zip(u_old, u_new, strict=True))
+            assert switched.outgoing_torque == u_old
+            assert max(abs(h) for h in h0) * DT / blend < BUMPLESS_STEP
+        rest = max(0.0, 1.0 - j * DT / blend)
+        assert applied == pytest.approx(
+            tuple(n + h * rest for n, h in zip(u_new, h0, strict=True)), rel=1e-9, abs=1e-9)
+        if abs(j - blend / DT) > 1:  # the last decrement may leave a rounding's remainder
+            assert switched.blending == (j < blend / DT)
+    assert applied == u_new  # the new law alone from the end of the handover
 
 
-def test_with_blend_time_0_the_new_law_acts_at_once_from_zero_states():
-    """The switch sample's torque is that of the new law started at the observers' state
-    with its own states at zero."""
-    _, switched, _ = _trio("pid", "st_adrc", 0.0)
-    fresh = AdrcController(switched.gains, "st_adrc")
-    fresh.set_state(switched.state()[:9] + (0.0, 0.0))
-    q, applied = (0.05, -0.09), switched.torque
-    assert switched.compute(*q, STEP, DT, applied) == fresh.compute(*q, STEP, DT, applied)
+def test_with_blend_time_0_the_handover_moves_by_the_bumpless_bound_per_sample():
+    switched, staying, alone = _switched_and_alone("pid", "st_adrc", 0.0)
+    applied = switched.torque
+    for j in range(1, 300):
+        q = _q(49 + j)
+        u_old, u_new = (c.compute(*q, STEP, DT, applied) for c in (staying, alone))
+        applied = switched.compute(*q, STEP, DT, applied)
+        if j == 1:
+            h0 = tuple(o - n for o, n in zip(u_old, u_new, strict=True))
+            assert max(abs(h) for h in h0) > 10 * BUMPLESS_STEP  # a handover of samples
+        expected = tuple(n + math.copysign(max(0.0, abs(h) - j * BUMPLESS_STEP), h)
+                         for n, h in zip(u_new, h0, strict=True))
+        assert applied == pytest.approx(expected, rel=1e-9, abs=1e-9)
     assert not switched.blending
+
+
+def test_a_pid_handed_over_to_does_not_back_calculate_against_the_handover():
+    """Unsaturated, the leg gets the PID's request plus h: nothing falls short, so the
+    integral is ki e dt summed, whatever h is."""
+    switched, _, _ = _switched_and_alone("pd_adrc", "pid", 0.5)
+    applied, integral = switched.torque, [0.0, 0.0]
+    for j in range(1, 100):
+        q = _q(49 + j)
+        applied = switched.compute(*q, STEP, DT, applied)
+        for i, (yd, y) in enumerate(((STEP[0], q[0]), (STEP[3], q[1]))):
+            integral[i] += DT * switched.gains.pid_ki[i] * (yd - y)
+    assert switched.blending
+    assert switched.state()[9:11] == pytest.approx(integral, rel=1e-9)
+
+
+def test_a_switch_during_a_handover_starts_from_that_handovers_answer():
+    """pid -> st_adrc, then -> pd_adrc 5 samples later: at that sample the old arrangement
+    is st_adrc with its handover, and the answer moves from it by at most the bound."""
+    switched, staying, alone = _switched_and_alone("pid", "st_adrc", 0.0)
+    applied = switched.torque
+    for j in range(1, 6):
+        applied = switched.compute(*_q(49 + j), STEP, DT, applied)
+    assert switched.blending
+    switched.switch("pd_adrc")
+    answer = switched.compute(*_q(55), STEP, DT, applied)
+    old = switched.outgoing_torque
+    assert max(abs(a - o) for a, o in zip(answer, old, strict=True)) <= BUMPLESS_STEP + 1e-9
+
+
+def test_a_switch_back_before_the_next_sample_cancels_the_pending_one():
+    switched, staying, _ = _switched_and_alone("pid", "st_adrc", 0.1)
+    switched.switch("pid")
+    assert not switched.blending
+    q, applied = _q(50), switched.torque
+    assert switched.compute(*q, STEP, DT, applied) == staying.compute(*q, STEP, DT, applied)
+
+
+def test_after_a_switch_the_answer_is_clamped_to_the_torque_limit():
+    """The handover adds h to the new law's clamped torque; the answer is clamped again."""
+    gains = AdrcGains(b0_mode="scalar", torque_limit=(5.0, 5.0), switch_blend_time=0.1)
+    controller = AdrcController(gains, "pid")
+    far = (1.0, 0.0, 0.0, -1.0, 0.0, 0.0)
+    for _ in range(20):
+        controller.compute(0.0, 0.0, far, DT)
+    controller.switch("pd_adrc")
+    for _ in range(20):
+        u = controller.compute(0.0, 0.0, (-1.0, 0.0, 0.0, 1.0, 0.0, 0.0), DT)
+        assert all(abs(x) <= 5.0 for x in u)
 
 
 @pytest.mark.parametrize("parameter, value, field", [
@@ -602,3 +660,11 @@ def test_a_mismatch_out_of_range_is_refused_naming_it(values, message):
     with pytest.raises(ParameterError, match=message) as caught:
         ControllerConfig.from_params(values)
     assert caught.value.name.startswith("nominal_mismatch.")
+
+
+def test_b0_is_refused_in_inertia_mode_with_the_reason():
+    controller = AdrcController(AdrcGains(b0_mode="inertia"), "pd_adrc")
+    with pytest.raises(ParameterError, match="^b0: is not used with b0_mode: inertia"):
+        controller.retune("b0", [1.0, 2.0])
+    assert controller.gains == AdrcGains(b0_mode="inertia")
+    AdrcController(AdrcGains(b0_mode="scalar"), "pd_adrc").retune("b0", [1.0, 2.0])

@@ -5,7 +5,7 @@ from dataclasses import replace
 import pytest
 
 from exo_controller import answer
-from exo_controller.adrc import AdrcController, AdrcGains
+from exo_controller.adrc import BUMPLESS_STEP, AdrcController, AdrcGains
 from exo_controller.answer import AnswerRules
 from exo_controller.errors import NonFiniteInputError
 from exo_controller.safety import SafetyMonitor
@@ -111,11 +111,12 @@ def _switch_at_sample_1(blend_time: float):
     rules = AnswerRules(AdrcController(gains, "pd_adrc", dt=DT), SafetyMonitor(LIMITS, False),
                         DT)
     pd = AdrcController(gains, dt=DT)
-    sm = AdrcController(replace(gains, switch_blend_time=0.0), dt=DT)  # the new law alone
+    # the new law alone: sm_adrc has no state of its own and the observers take the same
+    # applied torque, so one on it from the start answers as the switched law does
+    sm = AdrcController(gains, "sm_adrc", dt=DT)
     _answer(rules, 0, applied=ZERO)
     before = pd.compute(*Q, REF, DT, ZERO)
     sm.compute(*Q, REF, DT, ZERO)
-    sm.switch("sm_adrc")
     rules.switch_at_next_sample("sm_adrc")
     assert rules.controller.controller_type == "pd_adrc"  # not before the next sample
     code = _answer(rules, 1, q=(0.401, -0.1))
@@ -124,7 +125,8 @@ def _switch_at_sample_1(blend_time: float):
 
 
 def test_a_switch_acts_at_the_next_sample_and_the_torque_blends_from_the_old_laws():
-    """With switch.blend_time T the answer moves dt / T of the way per sample."""
+    """With switch.blend_time T the answer moves dt / T of the way per sample (the handover
+    h0 = old - new shrinking by |h0| dt / T, well below the bumpless bound here)."""
     rules, code, pd_alone, sm_alone = _switch_at_sample_1(0.1)
     assert code == answer.SWITCHED and rules.controller.controller_type == "sm_adrc"
     assert rules.torque == pytest.approx(
@@ -139,11 +141,14 @@ def test_the_torque_step_is_the_answer_less_what_the_old_law_alone_would_answer(
         tuple(0.01 * (s - p) for p, s in zip(pd_alone, sm_alone, strict=True)), rel=1e-9)
 
 
-def test_without_a_blend_the_torque_step_is_the_whole_jump_between_the_laws():
+def test_without_a_blend_time_the_step_is_the_jump_between_the_laws_up_to_the_bound():
+    """The laws differ by more than 50 N m here: with T = 0 the answer moves towards the new
+    law by BUMPLESS_STEP at this sample, not by the whole jump."""
     rules, _, pd_alone, sm_alone = _switch_at_sample_1(0.0)
-    assert rules.torque == sm_alone
-    assert rules.torque_step == (sm_alone[0] - pd_alone[0], sm_alone[1] - pd_alone[1])
-    assert max(abs(step) for step in rules.torque_step) > 50.0
+    jump = (sm_alone[0] - pd_alone[0], sm_alone[1] - pd_alone[1])
+    assert max(abs(step) for step in jump) > 50.0
+    assert rules.torque_step == pytest.approx(
+        tuple(math.copysign(min(abs(j), BUMPLESS_STEP), j) for j in jump), rel=1e-9)
 
 
 def test_a_switch_to_the_law_in_force_causes_no_step():
@@ -154,11 +159,12 @@ def test_a_switch_to_the_law_in_force_causes_no_step():
     assert rules.torque_step == ZERO and not rules.controller.blending
 
 
-def test_a_switch_at_the_first_sample_steps_from_zero_to_the_new_laws_torque():
+def test_a_switch_at_the_first_sample_chooses_the_starting_law_and_causes_no_step():
     rules = _rules()
     rules.switch_at_next_sample("sm_adrc")
     assert _answer(rules, 0, applied=ZERO) == answer.SWITCHED
-    assert rules.torque_step == pytest.approx(SM_FIRST, rel=1e-12)
+    assert rules.torque == pytest.approx(SM_FIRST, rel=1e-12)
+    assert rules.torque_step == ZERO
 
 
 def test_of_two_switch_requests_before_a_sample_the_last_wins():

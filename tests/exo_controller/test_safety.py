@@ -1,11 +1,12 @@
 """Safety in the cores and the offline engine: limits, the latched fault, refusals."""
 import math
+import random
 
 import pytest
 
 from exo_common.cdr import JointStateEncoder
 from exo_common.guard import MessageGuard
-from exo_controller.safety import SafetyMonitor
+from exo_controller.safety import ENCODER_NOISE, PositionDifference, SafetyMonitor, speed_window
 from exo_sim.offline import ProfileRefused, run_offline
 from exo_sim.scenario import load_scenario
 from exo_trajectory.limits import JointLimits
@@ -83,3 +84,48 @@ def test_the_guard_reorders_joints_by_name():
 def test_the_guard_checks_every_array_against_the_names(data):
     guard = MessageGuard(1_000_000, need_position=True, need_effort=True)
     assert guard.read(data) is None and guard.refused["wrong_size"] == 1
+
+
+def test_the_speed_window_keeps_the_encoders_noise_within_1_percent_of_the_limit():
+    """0.33 mrad rms: a 1 ms difference has 0.47 rad/s of noise; 8 samples at 1 kHz bring
+    it to 0.058 rad/s, 1 % of the 6 rad/s limit."""
+    window = speed_window(0.001, (6.0, 8.0))
+    assert window == 8
+    assert math.sqrt(2.0) * ENCODER_NOISE / (window * 0.001) <= 0.01 * 6.0
+    assert math.sqrt(2.0) * ENCODER_NOISE / ((window - 1) * 0.001) > 0.01 * 6.0
+
+
+def test_speeds_from_positions_follow_a_ramp_and_ride_out_the_noise():
+    rng = random.Random(1)
+    speeds = PositionDifference(8, 0.001)
+    assert speeds.speeds(0, 0.0, 0.0) == (0.0, 0.0)  # nothing to difference yet
+    worst = 0.0
+    for k in range(1, 2000):
+        v1, v2 = speeds.speeds(k, 2.0 * k * 0.001 + rng.gauss(0.0, ENCODER_NOISE),
+                               -7.0 * k * 0.001 + rng.gauss(0.0, ENCODER_NOISE))
+        if k >= 8:
+            worst = max(worst, abs(v1 - 2.0), abs(v2 + 7.0))
+    assert worst < 6 * 0.058  # six standard deviations of the estimate's noise
+    assert speeds.estimated == 2000
+
+
+def test_a_fast_leg_without_velocities_trips_the_speed_limit():
+    """A knee at 9 rad/s (limit 8) published without velocities: the estimate trips it."""
+    monitor = SafetyMonitor(JointLimits((-1.0, -2.0), (1.0, 1.0), (6.0, 8.0)), True)
+    speeds = PositionDifference(8, 0.001)
+    tripped = None
+    for k in range(50):
+        q2 = -0.5 + 9.0 * k * 0.001
+        if not monitor.check(k * 0.001, 0.0, q2, *speeds.speeds(k, 0.0, q2)):
+            tripped = k
+            break
+    assert tripped == 1 and "speed" in monitor.fault
+
+
+def test_a_repeated_or_older_sample_gives_the_last_estimate_again():
+    speeds = PositionDifference(4, 0.001)
+    speeds.speeds(0, 0.0, 0.0)
+    first = speeds.speeds(1, 0.001, 0.002)
+    assert speeds.speeds(1, 5.0, 5.0) == first
+    assert speeds.speeds(0, 5.0, 5.0) == first
+    assert speeds.speeds(3, 0.003, 0.006) == pytest.approx((1.0, 2.0))  # a lost sample

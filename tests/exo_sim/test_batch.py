@@ -75,9 +75,9 @@ def test_a_batch_of_one_leg_equals_its_offline_run(law):
 
 
 def test_a_latched_safety_fault_zeroes_only_its_legs_torque_from_its_sample():
-    # PID on the realistic leg: two of these patients leave a limit, each at its own sample
+    # PID on the realistic leg: three of these patients leave a limit, each at its own sample
     scenario = load_scenario("clinical_uncertain", DURATION)
-    legs = [patient.leg for patient in sample_population(6, seed=0)]
+    legs = [patient.leg for patient in sample_population(8, seed=1)]
     batch = run_batch(scenario, legs, "pid")
     faulted = np.isfinite(batch.columns["safety_fault_time"])
     assert 0 < faulted.sum() < len(legs)

@@ -4,6 +4,7 @@ import math
 import numpy as np
 import pytest
 
+from exo_controller.adrc import BUMPLESS_STEP
 from exo_sim.offline import Switch, initial_state, run_offline
 from exo_sim.scenario import ScenarioError, load_scenario, read_parameter_file
 
@@ -53,21 +54,33 @@ def _switch_step(law, blend_time=None, scenario="stride_nominal"):
     return np.array([entry["torque_step"]["hip"], entry["torque_step"]["knee"]])
 
 
+def _jump(law: str, scenario: str = "stride_nominal") -> np.ndarray:
+    """The jump between the laws at the switch: over the longest blend (10 s) the switch's
+    own step is dt / T of it, far within the bumpless bound."""
+    return _switch_step(law, 10.0, scenario) / (0.001 / 10.0)
+
+
 @pytest.mark.parametrize("law", ["sm_adrc", "st_adrc", "computed_torque", "pid"])
 def test_a_blended_switch_steps_dt_over_t_of_the_jump_between_the_laws(law):
-    """Up to the switch both runs are one; at its sample the blend (switch.blend_time
-    0.1 s) answers 1 % of the way from the old law's torque to the new law's."""
-    jump, blended = _switch_step(law, 0.0), _switch_step(law)
+    """Up to the switch both runs are one; at its sample the handover (switch.blend_time
+    0.1 s) answers 1 % of the way from the old law's torque to the new law's, or
+    BUMPLESS_STEP where 1 % is more."""
+    jump, blended = _jump(law), _switch_step(law)
     assert np.abs(jump).max() > 0.1  # the laws differ there
-    np.testing.assert_allclose(blended, 0.01 * jump, rtol=1e-9, atol=1e-12)
+    expected = np.sign(jump) * np.minimum(0.01 * np.abs(jump), BUMPLESS_STEP)
+    np.testing.assert_allclose(blended, expected, rtol=1e-6, atol=1e-9)
 
 
-def test_a_switchs_own_torque_step_stays_within_5_n_m_where_the_jump_is_far_beyond():
+@pytest.mark.parametrize("blend_time", [None, 0.0])
+def test_a_switchs_own_torque_step_stays_within_5_n_m_where_the_jump_is_far_beyond(
+        blend_time):
     """The paper-matching configuration's PD-ADRC and its bang-bang SM-ADRC differ by
-    about 25 N m at this switch; blended, its own step is within the issue's 5 N m."""
-    jump = _switch_step("sm_adrc", 0.0, "paper_match_nominal")
-    assert np.abs(jump).max() > 20.0
-    assert np.abs(_switch_step("sm_adrc", None, "paper_match_nominal")).max() <= 5.0
+    about 25 N m at this switch; its own step is within the 5 N m bound, with the
+    default blend and without one."""
+    assert np.abs(_jump("sm_adrc", "paper_match_nominal")).max() > 20.0
+    step = _switch_step("sm_adrc", blend_time, "paper_match_nominal")
+    assert np.abs(step).max() == pytest.approx(BUMPLESS_STEP, rel=1e-9) if blend_time == 0.0 \
+        else np.abs(step).max() <= BUMPLESS_STEP
 
 
 def test_a_switch_during_a_blend_goes_on_from_where_the_blend_was():

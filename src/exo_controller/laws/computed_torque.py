@@ -25,7 +25,7 @@ smooth: its linear part is itself.
 """
 from __future__ import annotations
 
-from .law import Law, pair_spec
+from .law import NO_SHORTFALL, Law, pair_spec
 
 SPECS = (
     pair_spec("ct.kp", [600.0, 600.0], "[hip, knee] computed torque proportional gain, "
@@ -42,8 +42,8 @@ class ComputedTorque(Law):
     name = "computed_torque"
     acceleration_law = False
 
-    def torque(self, q1: float, q2: float, hip, knee, reference,
-               dt: float) -> tuple[float, float]:
+    def torque(self, q1: float, q2: float, hip, knee, reference, dt: float,
+               shortfall=NO_SHORTFALL, clipped=NO_SHORTFALL) -> tuple[float, float]:
         yd1, dyd1, ddyd1, yd2, dyd2, ddyd2 = reference
         g = self.gains
         kp1, kp2 = g.ct_kp

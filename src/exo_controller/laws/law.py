@@ -8,7 +8,11 @@ equations and states (integrals), which start at zero whenever it becomes active
 ``acceleration`` laws (the ADRC ones) return v, the acceleration asked for, which the
 controller turns into torque by ``b0_mode``; the others return torque directly.
 ``dt`` is the period the observers advanced by at this sample (0 at the first sample, when
-they start at the measurement): a law integrates over it.
+they start at the measurement): a law integrates over it. ``shortfall`` and ``clipped``
+are the anti-windup's signals per joint [hip, knee], N m (exo_controller.adrc): the torque
+the leg got at the sample before less what the law asked for (with a switch's handover),
+and the part of that difference the controller's own clamp made; (0, 0) at a law's first
+sample. A law with an integral uses one of them; the others ignore both.
 
 With ``linear`` a law computes its equivalent linear part instead (exo_controller.adrc's
 ``linear_part``): a non-smooth term is replaced by a linear one, and
@@ -18,6 +22,8 @@ from __future__ import annotations
 
 from exo_common.ops import SCALAR
 from exo_common.params import ParamSpec
+
+NO_SHORTFALL = (0.0, 0.0)  # the anti-windup's signals when nothing fell short
 
 
 def pair_spec(name, default, description, low=0.0, low_open=True, high=1e9,

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 from exo_common.params import ParamSpec
 
-from .law import Law, pair_spec
+from .law import NO_SHORTFALL, Law, pair_spec
 
 SPECS = (
     # wc = 40 rad/s: kp = wc^2, kd = 2 wc (the paper's wc = 24.5 lags the stride's knee out
@@ -34,7 +34,8 @@ class PdAdrc(Law):
 
     name = "pd_adrc"
 
-    def acceleration(self, hip, knee, reference, dt: float) -> tuple[float, float]:
+    def acceleration(self, hip, knee, reference, dt: float, shortfall=NO_SHORTFALL,
+                     clipped=NO_SHORTFALL) -> tuple[float, float]:
         yd1, dyd1, ddyd1, yd2, dyd2, ddyd2 = reference
         g = self.gains
         kp1, kp2 = g.kp

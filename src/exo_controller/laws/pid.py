@@ -3,22 +3,28 @@
 Per joint, on the measured angle and the observer's velocity z2:
 
     e = yd - q,   e' = yd' - z2
-    v = kp e + I + kd e',   u = sat(v) (torque_limit)
-    I' = ki e + (u - v) / Tt           (Tt = pid.tracking_time)
+    v = kp e + I + kd e'               (the torque asked for)
+    I' = ki e + (u - v) / Tt           (Tt = pid.tracking_time, u the torque applied)
 
 (Astrom & Hagglund, Advanced PID Control, ISA 2006, sec. 3.5: while the actuator
-saturates, the integral is driven back at rate 1/Tt towards the limit instead of winding
-up; it settles where v exceeds the limit by ki e Tt.) I is kept in N m (ki folded in), so
-a retuned ki changes the integral's rate, not its value: no bump. The integral is
-discretised by backward Euler over the period up to the sample, implicit in the
-back-calculation so that it is stable for every Tt > 0:
+saturates, the integral is driven back at rate 1/Tt towards what the actuator delivers
+instead of winding up; it settles where v exceeds u by ki e Tt.) u is the torque the leg
+got, as the plant reports it (the measured actuator output that sec. 3.5 prefers to a
+model of it), so the controller's clamp, a drive's own lower limit and a switch's
+handover all count. I is kept in N m (ki folded in), so a retuned ki changes the
+integral's rate, not its value: no bump. Discretised over the period up to sample k, with
+the shortfall u(k) - v(k-1) that exo_controller.adrc gives (what the leg got over that
+period less what the law, with a handover, asked for at k - 1):
 
-    I(k) = I(k-1) + dt (ki e(k) + (u(k) - v(k)) / Tt),   v(k) = P(k) + I(k)
+    I(k) = I(k-1) + dt ki e(k) + (dt / Tt) (u(k) - v(k-1))
 
-which is I(k) = I(k-1) + dt ki e(k) while unsaturated, and
-I(k) = (I(k-1) + dt ki e(k) + (dt / Tt)(u(k) - P(k))) / (1 + dt / Tt) while v beyond a
-limit (P = kp e + kd e'). I starts at 0 when the law becomes active. The velocity is the
+which is I(k) = I(k-1) + dt ki e(k) while nothing falls short. Held at a limit the
+correction's pole is 1 - dt / Tt: the controller refuses Tt < dt (adrc's
+check_discrete_stability). I starts at 0 when the law becomes active. The velocity is the
 observer's, as for computed torque (a quantised encoder's difference quotient is noise).
+A lagging actuator also makes u differ from v for a moment (clinical_realistic's 20 Hz
+lag, about 8 ms against Tt = 70 ms): the integral then takes back a tenth of the
+command's change, the price of measuring u instead of modelling it.
 
 On m y'' = u (no gravity, no friction) the closed loop's characteristic polynomial is
 m s^3 + kd s^2 + kp s + ki. The defaults place a triple pole at -wc, wc = 24.5 rad/s (the
@@ -30,12 +36,13 @@ The integral takes the gravity torque (up to 38 N m at the hip), which a PD woul
 as a steady error. Tt = sqrt(Ti Td) = sqrt(3) / wc = 0.07 s (Astrom & Hagglund's rule of
 thumb, Ti = kp / ki, Td = kd / kp).
 
-Linear part: without the torque limit the back-calculation never acts; the law is then
-linear.
+Linear part: the law without the torque limit, itself linear: the back-calculation still
+acts where the applied torque differs from the request (a lagging actuator), as it does
+running.
 """
 from __future__ import annotations
 
-from .law import Law, pair_spec
+from .law import NO_SHORTFALL, Law, pair_spec
 
 SPECS = (
     pair_spec("pid.kp", [5580.0, 515.0], "[hip, knee] PID proportional gain, N m/rad"),
@@ -70,22 +77,15 @@ class Pid(Law):
         i1, i2 = values
         self.integral = [i1, i2]
 
-    def torque(self, q1: float, q2: float, hip, knee, reference,
-               dt: float) -> tuple[float, float]:
+    def torque(self, q1: float, q2: float, hip, knee, reference, dt: float,
+               shortfall=NO_SHORTFALL, clipped=NO_SHORTFALL) -> tuple[float, float]:
         yd1, dyd1, _, yd2, dyd2, _ = reference
-        return (self._joint(0, yd1 - q1, dyd1 - hip.z2, dt),
-                self._joint(1, yd2 - q2, dyd2 - knee.z2, dt))
+        return (self._joint(0, yd1 - q1, dyd1 - hip.z2, dt, shortfall[0]),
+                self._joint(1, yd2 - q2, dyd2 - knee.z2, dt, shortfall[1]))
 
-    def _joint(self, i: int, e: float, de: float, dt: float) -> float:
+    def _joint(self, i: int, e: float, de: float, dt: float, short: float) -> float:
         g = self.gains
-        proportional = g.pid_kp[i] * e + g.pid_kd[i] * de
-        integral = self.integral[i] + dt * g.pid_ki[i] * e
-        v = proportional + integral
-        limit = g.torque_limit[i]
-        ops = self.ops
-        rate = dt / g.pid_tracking_time[i]
-        # beyond a limit, the implicit back-calculation towards it (module docstring)
-        held = (integral + rate * (ops.clip(v, -limit, limit) - proportional)) / (1.0 + rate)
-        integral = ops.where((v > limit) | (v < -limit), held, integral)
+        integral = (self.integral[i] + dt * g.pid_ki[i] * e
+                    + (dt / g.pid_tracking_time[i]) * short)
         self.integral[i] = integral
-        return proportional + integral
+        return g.pid_kp[i] * e + g.pid_kd[i] * de + integral

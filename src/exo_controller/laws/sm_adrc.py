@@ -18,7 +18,7 @@ from __future__ import annotations
 
 from exo_common.params import ParamSpec
 
-from .law import Law, pair_spec
+from .law import NO_SHORTFALL, Law, pair_spec
 
 SWITCHING = ("sign", "sat", "tanh")
 SPECS = (
@@ -41,7 +41,8 @@ class SmAdrc(Law):
 
     name = "sm_adrc"
 
-    def acceleration(self, hip, knee, reference, dt: float) -> tuple[float, float]:
+    def acceleration(self, hip, knee, reference, dt: float, shortfall=NO_SHORTFALL,
+                     clipped=NO_SHORTFALL) -> tuple[float, float]:
         yd1, dyd1, ddyd1, yd2, dyd2, ddyd2 = reference
         return (self._u0(0, hip, yd1, dyd1, ddyd1) - hip.z3,
                 self._u0(1, knee, yd2, dyd2, ddyd2) - knee.z3)

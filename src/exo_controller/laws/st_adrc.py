@@ -8,6 +8,17 @@ w is integrated per sample over the period up to it, w(k) = w(k-1) + dt k2 sign(
 and starts at 0 when the law becomes active. The discontinuity is in w', not in u: the
 torque is continuous (the paper's SM-ADRC with ``sign`` switches the torque itself).
 
+Anti-windup by conditional integration (Astrom & Hagglund, Advanced PID Control, ISA 2006,
+sec. 3.5): w(k) = w(k-1) while the controller's clamp cut the joint's answer at the sample
+before in the direction w would move (``clipped`` of exo_controller.adrc, answer less
+request, of the opposite sign to s). Held at a limit, w then stays where it was instead
+of growing as k2 t. Torque per joint grows with w (dtau_i / dw_i is M_hat_ii > 0 in
+inertia mode, 1 / b0_i in scalar mode), so the joint's own clamp is the one to look at.
+The test is on the controller's clamp, which is exact (0 when nothing was cut), not on the
+torque the plant reports, which a lagging or delayed actuator makes differ at every
+sample: a drive limit below ``torque_limit`` therefore does not hold w; set
+``torque_limit`` at or below the drive's.
+
 Why it converges. With the ESO z1' = z2 + l1 (y - z1), z2' = z3 + v + l2 (y - z1), along
 the law
 
@@ -34,13 +45,26 @@ Defaults, per joint [hip, knee]:
   wc = 40 and the observers to w0 = 160; these gains were kept: with them ST-ADRC passes
   exo stability on every paper and stride scenario, and is marginal, |z| <= 1.001, on
   the realistic leg);
-- L = [30, 80] rad/s^3: |rho'| measured along clinical_stride after the start-up (0.5 s
-  on) under PD-ADRC with feedforward, b0_mode inertia and w0 = 98 rad/s (rho grows with
-  the observer's gains, so at w0 = 160 it is larger) is at most 26
-  (hip) and 77 (knee). Levant's rule then gives k1 = 1.5 sqrt(L) = [8.2, 13.4] and
-  k2 = 1.1 L = [33, 88]. (With b0_mode scalar the hip/knee coupling the scalar b0 ignores
-  makes |rho'| reach 9e3 / 3e4 on the same run: the rule would ask k1 of 140 / 260, whose
-  sampled chattering is far larger.)
+- L = [30, 80] rad/s^3, re-measured at the default w0 = 160 rad/s (zero-order-hold
+  observer: rho is its correction per sample, rho(k) = -(Lc2 + c Lc1) / dt (y(k) - zp1(k)),
+  so on y - z1 the equivalent l1 = Lc1 / (dt beta^3) = 616 and l2 = 9.8e4, 28 % above
+  3 w0 and 3 w0^2): along clinical_stride after the start-up (t >= 0.5 s), b0_mode inertia,
+  |rho'| (differenced per 1 ms sample, unfiltered) is at most 22 (hip) and 67 (knee) under
+  PD-ADRC with feedforward, 22 and 68 under ST-ADRC itself. Levant's rule asks
+  k1 >= 1.5 sqrt(L) = [7.1, 12.3] and k2 >= 1.1 L = [24, 74]: the shipped k1 = [8.2, 13.4]
+  and k2 = [33, 88] meet it on clinical_stride (they cover L up to [30, 80]). rho falls as
+  the observer speeds up (about 3 f' / w0): the 26 / 77 first quoted here, at w0 = 98, left
+  out c l1, and counted in full (38 / 112) these gains would not have met it.
+  On the realistic leg (clinical_realistic, clinical_uncertain) no gain meets it: rho' is
+  then the encoder's noise and quantisation differenced (4e4 rms, 1.5e5 to 1.7e5 at most),
+  and with an ideal encoder the friction reversals still give 250 / 1100; s does not slide
+  there (|s| 0.04 / 0.07 rad/s rms, against 4e-5 / 1e-4 on clinical_stride), and gains at
+  Levant's values for the ideal encoder saturate the drives. The condition therefore does
+  not choose the gains on the realistic leg: the population study of the defaults does
+  (issue "Defaults that fault on no patient"; not yet run). (With b0_mode scalar the
+  hip/knee coupling the scalar b0 ignores makes |rho'| reach 2e4 / 7e4 on clinical_stride.)
+  Measured in the session of 2026-12-25 on the offline engine; the method is in
+  docs/controllers.md.
 
 Linear part (for the linear analysis only, ``st.boundary_layer`` phi; it plays no part in
 the running law): the secant slopes over the boundary layer |s| <= phi,
@@ -56,7 +80,7 @@ from __future__ import annotations
 
 import math
 
-from .law import Law, pair_spec
+from .law import NO_SHORTFALL, Law, pair_spec
 
 SPECS = (
     pair_spec("st.c", [24.5, 24.5], "[hip, knee] ST-ADRC sliding surface slope c, 1/s"),
@@ -90,12 +114,14 @@ class StAdrc(Law):
         w1, w2 = values
         self.w = [w1, w2]
 
-    def acceleration(self, hip, knee, reference, dt: float) -> tuple[float, float]:
+    def acceleration(self, hip, knee, reference, dt: float, shortfall=NO_SHORTFALL,
+                     clipped=NO_SHORTFALL) -> tuple[float, float]:
         yd1, dyd1, ddyd1, yd2, dyd2, ddyd2 = reference
-        return (self._u0(0, hip, yd1, dyd1, ddyd1, dt) - hip.z3,
-                self._u0(1, knee, yd2, dyd2, ddyd2, dt) - knee.z3)
+        return (self._u0(0, hip, yd1, dyd1, ddyd1, dt, clipped[0]) - hip.z3,
+                self._u0(1, knee, yd2, dyd2, ddyd2, dt, clipped[1]) - knee.z3)
 
-    def _u0(self, i: int, eso, yd: float, dyd: float, ddyd: float, dt: float) -> float:
+    def _u0(self, i: int, eso, yd: float, dyd: float, ddyd: float, dt: float,
+            cut: float) -> float:
         g = self.gains
         c, k1, k2 = g.st_c[i], g.st_k1[i], g.st_k2[i]
         de = dyd - eso.z2
@@ -103,12 +129,13 @@ class StAdrc(Law):
         if self.linear:
             phi = g.st_boundary_layer[i]
             root = k1 * s / math.sqrt(phi)
-            slope = k2 * s / phi
+            w = self.w[i] + dt * k2 * s / phi
         else:
-            sign = self.ops.sign(s)
-            root = k1 * self.ops.sqrt(abs(s)) * sign
-            slope = k2 * sign
-        w = self.w[i] + dt * slope
+            ops = self.ops
+            sign = ops.sign(s)
+            root = k1 * ops.sqrt(abs(s)) * sign
+            # held while the clamp cut the answer the way w would move it (module docstring)
+            w = ops.where(cut * sign < 0.0, self.w[i], self.w[i] + dt * k2 * sign)
         self.w[i] = w
         return ddyd + c * de + root + w
 

@@ -2,6 +2,7 @@
 import numpy as np
 import pytest
 
+from exo_common.params import ParameterError
 from exo_controller.adrc import AdrcController, AdrcGains
 from tests.exo_controller.closed_loop import linear_response, on_double_integrators
 
@@ -59,9 +60,9 @@ def test_the_first_torque_has_no_integral():
 
 def test_the_integral_adds_ki_e_dt_per_sample():
     controller = AdrcController(_gains(), "pid")
-    controller.compute(0.1, -0.2, STEP, 0.001)
-    controller.compute(0.1, -0.2, STEP, 0.001, applied=(0.0, 0.0))
-    assert controller.state()[9:] == pytest.approx(
+    first = controller.compute(0.1, -0.2, STEP, 0.001)
+    controller.compute(0.1, -0.2, STEP, 0.001, applied=first)  # nothing fell short
+    assert controller.state()[9:11] == pytest.approx(
         (controller.gains.pid_ki[0] * 0.9 * 0.001, controller.gains.pid_ki[1] * -0.3 * 0.001),
         rel=1e-12)
 
@@ -84,3 +85,23 @@ def test_while_saturated_the_integral_tracks_the_limit_instead_of_winding_up():
     assert _integral_after_saturation(0.05) == pytest.approx(
         5.0 - gains.pid_kp[0] + gains.pid_ki[0] * 0.05, rel=1e-6)
     assert _integral_after_saturation(1e3) > 0.9 * gains.pid_ki[0] * 2.0
+
+
+def test_a_drive_limit_below_the_controllers_does_not_wind_the_integral_up():
+    """The plant reports 2 N m applied while the controller answers up to its 5 N m: the
+    integral tracks what the leg got (as with the controller's own limit at 2 N m), not
+    what the controller answered."""
+    def integral(controller_limit: float) -> float:
+        controller = AdrcController(_gains(torque_limit=(controller_limit, 5.0),
+                                           pid_tracking_time=(0.05, 0.05)), "pid")
+        for _ in range(2000):
+            controller.compute(0.0, 0.0, STEP, 0.001, applied=(2.0, -2.0))
+        return controller.state()[9]
+    assert integral(5.0) == pytest.approx(integral(2.0), rel=1e-6)
+    assert integral(5.0) == pytest.approx(2.0 - _gains().pid_kp[0]
+                                          + _gains().pid_ki[0] * 0.05, rel=1e-6)
+
+
+def test_a_tracking_time_below_the_period_is_refused():
+    with pytest.raises(ParameterError, match="^pid.tracking_time: expected >= the period"):
+        AdrcController(_gains(pid_tracking_time=(0.0005, 0.07)), "pid", dt=0.001)

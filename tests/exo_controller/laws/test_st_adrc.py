@@ -65,7 +65,7 @@ def test_the_first_torque_is_the_law_at_the_measured_position():
     s1, s2 = 0.5 + 2.0 * 0.2, -0.25 + 0.5 * -0.4
     assert u == pytest.approx(((7.0 + 2.0 * 0.5 + 3.0 * math.sqrt(s1)) / 0.5,
                                (9.0 + 0.5 * -0.25 - 4.0 * math.sqrt(-s2)) / 2.0), rel=1e-12)
-    assert controller.state()[9:] == (0.0, 0.0)  # w integrates nothing at the first sample
+    assert controller.state()[9:11] == (0.0, 0.0)  # w integrates nothing at the first sample
 
 
 def test_w_integrates_k2_sign_s_over_each_period():
@@ -74,7 +74,7 @@ def test_w_integrates_k2_sign_s_over_each_period():
     reference = (0.3, 0.0, 0.0, -0.6, 0.0, 0.0)  # s > 0 at the hip, < 0 at the knee
     controller.compute(0.1, -0.2, reference, 0.001)
     controller.compute(0.1, -0.2, reference, 0.002, applied=(0.0, 0.0))
-    assert controller.state()[9:] == pytest.approx((7.0 * 0.002, -9.0 * 0.002), rel=1e-12)
+    assert controller.state()[9:11] == pytest.approx((7.0 * 0.002, -9.0 * 0.002), rel=1e-12)
 
 
 def test_its_linear_part_takes_the_secant_slopes_over_the_boundary_layer():
@@ -98,3 +98,32 @@ def test_its_linear_part_is_said_in_words():
     assert what == ("st_adrc without torque limit; k1 |s|^(1/2) sign(s) analysed as "
                     "k1 s / sqrt(phi) and k2 sign(s) as k2 s / phi with phi = [0.04, 0.25] "
                     "(secant slopes over the boundary layer, the equivalent linear part)")
+
+
+def test_held_at_the_torque_limit_w_does_not_wind_up():
+    """The leg held 1 rad from the reference for 2 s with the torque at its limit: without
+    anti-windup w grows as k2 t (66 / 176 rad/s^2 with the defaults); held, it stops where
+    it was once the clamp cuts the answer for good (here within the first second)."""
+    gains = AdrcGains(torque_limit=(5.0, 5.0))
+    controller = AdrcController(gains, "st_adrc")
+    far = (1.0, 0.0, 0.0, -1.0, 0.0, 0.0)
+    w = []
+    for k in range(2000):
+        answer = controller.compute(0.0, 0.0, far, 0.001)
+        if k in (999, 1999):
+            w.append(controller.state()[9:11])
+    assert answer == (5.0, -5.0)
+    assert w[1] == w[0]
+    assert all(abs(x) < 0.5 * k2 * 2.0 for x, k2 in zip(w[1], gains.st_k2, strict=True))
+
+
+def test_w_integrates_on_when_the_clamp_cut_the_other_way():
+    """Conditional integration holds w only while integrating would push further into
+    the limit: with s > 0 and the answer cut from below, w integrates."""
+    law = StAdrc(AdrcGains(st_k2=(7.0, 9.0)), nominal=None)
+    hip, knee = SimpleNamespace(z1=0.0, z2=0.0, z3=0.0), SimpleNamespace(z1=0.0, z2=0.0, z3=0.0)
+    reference = (0.3, 0.0, 0.0, -0.6, 0.0, 0.0)  # s > 0 at the hip, < 0 at the knee
+    law.acceleration(hip, knee, reference, 0.001, clipped=(1.0, -1.0))
+    assert law.state() == pytest.approx((7.0 * 0.001, -9.0 * 0.001), rel=1e-12)
+    law.acceleration(hip, knee, reference, 0.001, clipped=(-1.0, 1.0))  # cut the same way
+    assert law.state() == pytest.approx((7.0 * 0.001, -9.0 * 0.001), rel=1e-12)

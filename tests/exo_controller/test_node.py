@@ -248,3 +248,31 @@ def test_forward_effort_answers_each_sample_on_the_effort_topic_in_joint_order(g
     for msg, data in zip(typed, plain[4], strict=True):
         assert tuple(msg.data) == decode_joint_state(data)[-1]  # [hip, knee]
         assert msg.layout.data_offset == 0 and msg.layout.dim[0].label == "hip,knee"
+
+
+def test_samples_without_velocities_get_speeds_from_positions_and_trip_the_speed_limit(graph):
+    """A driver publishing positions only, its knee moving at 9 rad/s (limit 8): the node
+    estimates the speed, the fault latches, and the samples are counted as estimated."""
+    controller, test, states, reference, commands = _controller_rig(
+        graph, **{"limits.enforce": True})
+    reference.publish(reference_message(PROFILE, 0, 10, 0.001, DT_NS))
+    assert graph.spin_until(lambda: states.get_subscription_count() > 0)
+    for k in range(3):
+        msg = state_message(k, (0.4, -0.5 + 9.0 * k * 0.001))
+        msg.velocity = []
+        states.publish(msg)
+        assert graph.spin_until(lambda k=k: len(commands) == k + 1), k
+    assert "speed" in controller.safety.fault
+    assert controller.speeds.estimated == 3
+
+
+def test_a_refused_change_is_logged_reported_and_counted(graph):
+    controller = graph.add(ControllerNode(context=graph.context,
+                                          parameter_overrides=[Parameter("b0_mode",
+                                                                         value="inertia")]))
+    reports = diagnostics(graph.node("tester"), "exo_controller: parameters")
+    assert graph.spin_until(lambda: controller.diagnostics_pub.get_subscription_count() > 0)
+    (result,) = controller.set_parameters([Parameter("b0", value=[1.0, 2.0])])
+    assert not result.successful and "b0_mode: inertia" in result.reason
+    assert controller.refused_changes == 1 and "b0" in controller.last_refusal
+    assert graph.spin_until(lambda: any("change refused: b0" in s.message for s in reports))

@@ -99,7 +99,7 @@ exo_controller:
       tracking_time: [0.07, 0.07]  # s, back-calculation Tt = sqrt(Ti Td)
     torque_limit: [500.0, 500.0]  # N m; high enough not to bind in the paper scenarios
     switch:
-      blend_time: 0.1           # s, torque moves from the old law's to the new law's (0: at once)
+      blend_time: 0.1           # s, torque handed over from the old law's to the new law's (0: at 5 N m per sample)
     nominal_model:              # the controller's model; defaults: the plant's (Table I)
       variant: textbook
       L1: 0.54

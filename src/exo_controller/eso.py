@@ -28,7 +28,8 @@ Two discretisations with period T (``discretization`` parameter):
 
         z(k) = z(k-1) + T (A z(k-1) + B v(k-1) + L (y(k-1) - z1(k-1)))
 
-    One sample of measurement delay; stable only for w0 T well below 1.
+    One sample of measurement delay; its error poles are at 1 - w0 T (triple): stable
+    for w0 T < 2, oscillating beyond 1.
 """
 from __future__ import annotations
 

@@ -22,9 +22,12 @@ which is I(k) = I(k-1) + dt ki e(k) while nothing falls short. Held at a limit t
 correction's pole is 1 - dt / Tt: the controller refuses Tt < dt (adrc's
 check_discrete_stability). I starts at 0 when the law becomes active. The velocity is the
 observer's, as for computed torque (a quantised encoder's difference quotient is noise).
-A lagging actuator also makes u differ from v for a moment (clinical_realistic's 20 Hz
-lag, about 8 ms against Tt = 70 ms): the integral then takes back a tenth of the
-command's change, the price of measuring u instead of modelling it.
+A lagging or delayed actuator also makes u differ from v for a moment (clinical_realistic's
+20 Hz lag and 1-sample delay against Tt = 70 ms), and the integral then takes part of the
+command's change back, the price of measuring u instead of modelling it: on
+clinical_realistic the RMSE rose from 0.00152 / 0.00362 rad (hip / knee, the previous
+back-calculation on the law's own clip) to 0.00170 / 0.00409, TV(u) fell from 912 / 140 to
+878 / 122 N m/s; on clinical_stride (no lag) they are unchanged within 0.4 %.
 
 On m y'' = u (no gravity, no friction) the closed loop's characteristic polynomial is
 m s^3 + kd s^2 + kp s + ki. The defaults place a triple pole at -wc, wc = 24.5 rad/s (the

@@ -528,6 +528,21 @@ def _switched_and_alone(old: str, new: str, blend_time: float, b0_mode: str = "s
     return switched, staying, alone
 
 
+def _handover(old: str, new: str, blend_time: float, samples: int, b0_mode: str = "scalar"):
+    """Per sample j = 1.. from a switch: (j, the switched controller's answer, the new law
+    alone's, h0 = the old law's answer less the new law's at j = 1, the switched one)."""
+    switched, staying, alone = _switched_and_alone(old, new, blend_time, b0_mode)
+    applied = switched.torque
+    for j in range(1, samples + 1):
+        q = _q(49 + j)
+        u_old, u_new = (c.compute(*q, STEP, DT, applied) for c in (staying, alone))
+        applied = switched.compute(*q, STEP, DT, applied)
+        if j == 1:
+            h0 = tuple(o - n for o, n in zip(u_old, u_new, strict=True))
+            assert switched.outgoing_torque == u_old
+        yield j, applied, u_new, h0, switched
+
+
 @pytest.mark.parametrize("old, new, b0_mode", [("pid", "st_adrc", "scalar"),
                                                ("pid", "pd_adrc", "scalar"),
                                                ("sm_adrc", "computed_torque", "inertia")])
@@ -537,16 +552,8 @@ def test_a_handover_adds_the_old_answer_less_the_new_shrinking_linearly_to_zero(
     at the first (each within the bumpless bound per sample here); the new law alone from
     sample T / dt on. All three are given the same applied torque."""
     blend = 2.0
-    switched, staying, alone = _switched_and_alone(old, new, blend, b0_mode)
-    applied = switched.torque
-    for j in range(1, 2011):
-        q = _q(49 + j)
-        u_old, u_new = (c.compute(*q, STEP, DT, applied) for c in (staying, alone))
-        applied = switched.compute(*q, STEP, DT, applied)
-        if j == 1:
-            h0 = tuple(o - n for o, n in zip(u_old, u_new, strict=True))
-            assert switched.outgoing_torque == u_old
-            assert max(abs(h) for h in h0) * DT / blend < BUMPLESS_STEP
+    for j, applied, u_new, h0, switched in _handover(old, new, blend, 2010, b0_mode):
+        assert max(abs(h) for h in h0) * DT / blend < BUMPLESS_STEP
         rest = max(0.0, 1.0 - j * DT / blend)
         assert applied == pytest.approx(
             tuple(n + h * rest for n, h in zip(u_new, h0, strict=True)), rel=1e-9, abs=1e-9)
@@ -556,19 +563,13 @@ def test_a_handover_adds_the_old_answer_less_the_new_shrinking_linearly_to_zero(
 
 
 def test_with_blend_time_0_the_handover_moves_by_the_bumpless_bound_per_sample():
-    switched, staying, alone = _switched_and_alone("pid", "st_adrc", 0.0)
-    applied = switched.torque
-    for j in range(1, 300):
-        q = _q(49 + j)
-        u_old, u_new = (c.compute(*q, STEP, DT, applied) for c in (staying, alone))
-        applied = switched.compute(*q, STEP, DT, applied)
-        if j == 1:
-            h0 = tuple(o - n for o, n in zip(u_old, u_new, strict=True))
-            assert max(abs(h) for h in h0) > 10 * BUMPLESS_STEP  # a handover of samples
+    samples = list(_handover("pid", "st_adrc", 0.0, 299))
+    for j, applied, u_new, h0, _ in samples:
+        assert max(abs(h) for h in h0) > 10 * BUMPLESS_STEP  # a handover of samples
         expected = tuple(n + math.copysign(max(0.0, abs(h) - j * BUMPLESS_STEP), h)
                          for n, h in zip(u_new, h0, strict=True))
         assert applied == pytest.approx(expected, rel=1e-9, abs=1e-9)
-    assert not switched.blending
+    assert not samples[-1][4].blending
 
 
 def test_a_pid_handed_over_to_does_not_back_calculate_against_the_handover():

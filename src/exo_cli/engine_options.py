@@ -1,25 +1,14 @@
-"""What the commands of exo_cli share: counts, the output folder, and where the work of
-`exo sweep` and `exo tune` runs (``--engine local|dask``, ``--workers W``,
-``--scheduler tcp://HOST:PORT``)."""
+"""Where the work of `exo sweep` and `exo tune` runs (``--engine local|dask``,
+``--workers W``, ``--scheduler tcp://HOST:PORT``)."""
 from __future__ import annotations
 
 import argparse
-from pathlib import Path
 
 from exo_common.errors import UsageError
 
+from .common import positive_count
+
 ENGINES = ("local", "dask")
-
-
-def positive_count(text: str) -> int:
-    """An argparse type: an integer >= 1."""
-    try:
-        count = int(text)
-    except ValueError:
-        count = 0
-    if count < 1:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {text!r}")
-    return count
 
 
 def scheduler_address(text: str) -> str:
@@ -31,17 +20,6 @@ def scheduler_address(text: str) -> str:
     except UsageError as err:
         raise argparse.ArgumentTypeError(str(err).removeprefix(f"--scheduler {text!r}: ")) \
             from None
-
-
-def output_folder(out: Path) -> Path:
-    """``out``, made if need be, before a run: a path that cannot be a folder is the user's
-    mistake, said before the run rather than after it."""
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as err:
-        raise UsageError(f"--out {out}: cannot be used as a folder: "
-                         f"{err.strerror or err}") from None
-    return out
 
 
 def add_engine_options(command: argparse.ArgumentParser, work: str, workers: str) -> None:

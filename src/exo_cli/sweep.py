@@ -10,12 +10,14 @@ from exo_common.errors import UsageError
 from exo_controller.adrc import CONTROLLER_TYPES
 from exo_sim.scenario import list_scenarios
 
-from .engine_options import add_engine_options, chosen_engine, positive_count
+from .common import add_params_file, positive_count
+from .engine_options import add_engine_options, chosen_engine
 
 DEFAULT_SCENARIOS = ("clinical_uncertain",)
-def register(commands, add_params_file) -> None:
-    """Add ``exo sweep`` to the subcommands ``commands``; ``add_params_file`` adds the
-    shared --params-file option."""
+
+
+def register(commands) -> None:
+    """Add ``exo sweep`` to the subcommands ``commands``."""
     sweep = commands.add_parser(
         "sweep", help="run a population of patients with laws on scenarios: runs.parquet, "
                       "summary.md, figures",
@@ -46,6 +48,7 @@ def register(commands, add_params_file) -> None:
                             "match these arguments): run only the chunks it lacks")
     sweep.add_argument("--out", type=Path, required=True, metavar="DIR",
                        help="output directory")
+    sweep.set_defaults(handler=run)
 
 
 def _names(option: str, text: str | None, known, default) -> tuple[str, ...]:

@@ -6,13 +6,13 @@ from pathlib import Path
 
 from exo_controller.adrc import CONTROLLER_TYPES
 
-from .engine_options import add_engine_options, chosen_engine, output_folder, positive_count
+from .common import add_params_file, output_folder, positive_count
+from .engine_options import add_engine_options, chosen_engine
 
 
-def register(commands, add_params_file) -> None:
-    """Add ``exo tune`` to the subcommands ``commands``; ``add_params_file`` adds the
-    shared --params-file option. (exo_population.tune is imported only to run: it loads
-    scipy and optuna, which no other command needs.)"""
+def register(commands) -> None:
+    """Add ``exo tune`` to the subcommands ``commands``. (exo_population.tune is imported
+    only to run: it loads scipy and optuna, which no other command needs.)"""
     tune = commands.add_parser(
         "tune", help="tune a law's gains across a population of patients (optuna): the "
                      "Pareto front of RMSE against TV(u), best.yaml",
@@ -47,6 +47,7 @@ def register(commands, add_params_file) -> None:
     add_engine_options(tune, "a batch's trials", "the batch")
     tune.add_argument("--out", type=Path, required=True, metavar="DIR",
                       help="output directory (and the study's sqlite storage)")
+    tune.set_defaults(handler=run)
 
 
 def _engine(args, batch: int):

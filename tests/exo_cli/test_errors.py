@@ -14,6 +14,7 @@ from exo_bench.pingpong import PingPongError
 from exo_bringup.domain import DomainError, InvalidDomainId
 from exo_bringup.orchestrator import GraphError, NoAnswer
 from exo_cli import main as cli
+from exo_cli import offline
 from exo_common.errors import MissingDataFile, UsageError
 from exo_controller.errors import DivergenceError
 from exo_plant.simulator import StateDivergedError
@@ -73,7 +74,7 @@ def test_a_run_that_failed_exits_1_in_one_line(capsys, monkeypatch, error):
 @pytest.mark.parametrize("error", [DivergenceError("observer state is not finite"),
                                    StateDivergedError("the plant's state became non-finite")])
 def test_a_diverging_offline_run_exits_1_in_one_line_saying_so(capsys, monkeypatch, error):
-    monkeypatch.setattr(cli, "run_offline", _raising(error))
+    monkeypatch.setattr(offline, "run_offline", _raising(error))
     assert _main(capsys, OFFLINE) == (
         1, [f"exo: error: the closed loop diverged: {error}"])
 
@@ -86,7 +87,7 @@ def test_a_switch_after_the_run_is_a_usage_error(capsys):
 
 def test_an_out_that_cannot_be_a_folder_is_a_usage_error_before_the_run(capsys, tmp_path,
                                                                         monkeypatch):
-    monkeypatch.setattr(cli, "run_offline", lambda *a, **k: pytest.fail("the run started"))
+    monkeypatch.setattr(offline, "run_offline", lambda *a, **k: pytest.fail("the run started"))
     taken = tmp_path / "a_file"
     taken.write_text("")
     status, lines = _main(capsys, ["offline", "--scenario", "paper_nominal", "--out",
@@ -102,9 +103,9 @@ def test_argparse_errors_exit_2():
 
 
 @pytest.mark.parametrize("command, target, error", [
-    ("offline", "exo_cli.main.run_offline",
+    ("offline", "exo_cli.offline.run_offline",
      "json.JSONDecodeError('Expecting value', 'not json', 0)"),
-    ("offline", "exo_cli.main.run_offline", "KeyError('hip')"),
+    ("offline", "exo_cli.offline.run_offline", "KeyError('hip')"),
     ("run", "exo_bringup.orchestrator.run_graph",
      "json.JSONDecodeError('Expecting value', 'not json', 0)"),
     ("run", "exo_bringup.orchestrator.run_graph", "ValueError('a bug')"),
@@ -133,6 +134,6 @@ def test_an_unexpected_error_keeps_its_traceback_and_exits_1(tmp_path, command, 
 
 
 def test_an_unexpected_error_is_not_taken_for_a_failed_run(monkeypatch):
-    monkeypatch.setattr(cli, "run_offline", _raising(json.JSONDecodeError("x", "doc", 0)))
+    monkeypatch.setattr(offline, "run_offline", _raising(json.JSONDecodeError("x", "doc", 0)))
     with pytest.raises(json.JSONDecodeError):
         cli.main(OFFLINE)

@@ -66,12 +66,13 @@ exo_controller:
     controller_type: pd_adrc    # pd_adrc | sm_adrc | st_adrc | computed_torque | pid (settable at run time)
     # Stable defaults: `exo stability` passes every paper and stride scenario with both
     # paper laws (docs/stability.md). The paper-matching configuration of the
-    # interpretation study is the paper_match_* scenarios; it is unstable in windows (README).
+    # interpretation study is the paper_match_* scenarios; it is unstable in windows
+    # (docs/findings.md).
     b0_mode: inertia            # inertia (u = M_hat(q) v) | scalar (the paper's SISO form, b0 below)
     b0: [0.313262, 3.495754]    # scalar mode: 1/M_ii at the reference's q(0), textbook model
     # wc = 40 rad/s: kp = wc^2, kd = 2 wc, w0 = 4 wc. With the paper's wc = 24.5 (the
     # paper_match_* scenarios) PD-ADRC takes clinical_stride's knee past its +5 deg
-    # limit at t = 1.89 s (README).
+    # limit at t = 1.89 s (docs/findings.md).
     eso:
       bandwidth: [160.0, 160.0]   # w0 = 4 wc
       discretization: zoh       # zoh (current observer) | euler

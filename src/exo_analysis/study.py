@@ -388,7 +388,7 @@ def _paper_match_stability(path: Path, outcomes: list[Outcome], choice: Choice |
                   "reproduces the paper but is not one to run on a leg.", ""]
     lines += [f"`config/exo_defaults.yaml` holds {describe_gains(defaults.controller.gains)}. "
               f"On `{PAPER.nominal}`: {verdicts_of_defaults}. How they were chosen, and why "
-              "scalar b0 is unstable: README and docs/stability.md.", ""]
+              "scalar b0 is unstable: docs/findings.md and docs/stability.md.", ""]
     return lines
 
 

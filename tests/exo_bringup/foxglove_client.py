@@ -75,6 +75,19 @@ class Client:
                 return found
         raise TimeoutError
 
+    def until_each(self, *accepts, timeout: float = 20.0) -> list:
+        """What each of ``accepts`` takes first, the messages arriving in any order (a
+        reply and a report it causes may pass each other)."""
+        deadline = time.monotonic() + timeout
+        found = [None] * len(accepts)
+        while any(f is None for f in found):
+            if time.monotonic() >= deadline:
+                raise TimeoutError(f"not all arrived: {found}")
+            message = self.next(timeout=deadline - time.monotonic())
+            found = [f if f is not None else accept(message)
+                     for f, accept in zip(found, accepts, strict=True)]
+        return found
+
     def close(self) -> None:
         self._held.close()
 

@@ -74,17 +74,19 @@ def test_a_client_gets_every_joint_state_for_a_second_and_switches_the_law(tmp_p
 
         client.send(op="setParameters", id="bad", parameters=[
             {"name": "exo_controller.controller_type", "value": "bang_bang"}])
-        status = client.until(_status)
+        status, answered = client.until_each(_status, _reply("bad"))  # in either order
         assert status["level"] == 2  # error
         assert "bang_bang" in status["message"] and "expected one of" in status["message"]
-        assert client.until(_reply("bad")) == {"exo_controller.controller_type": "sm_adrc"}
+        assert answered == {"exo_controller.controller_type": "sm_adrc"}
 
         client.send(op="setParameters", id="good", parameters=[
             {"name": "exo_controller.controller_type", "value": "pd_adrc"}])
-        assert client.until(_reply("good")) == {"exo_controller.controller_type": "pd_adrc"}
-        # the controller reports the switch it made on /diagnostics
-        assert client.until(lambda m: _diagnostic_law(m[2]) if m[:2] == (
-            "data", "/diagnostics") else None) == "pd_adrc"
+        # the reply, and the controller's report of the switch on /diagnostics, which can
+        # come first
+        answered, law = client.until_each(_reply("good"), lambda m: _diagnostic_law(m[2]) if
+                                          m[:2] == ("data", "/diagnostics") else None)
+        assert answered == {"exo_controller.controller_type": "pd_adrc"}
+        assert law == "pd_adrc"
         client.close()
     finally:
         process.send_signal(signal.SIGINT)

@@ -63,7 +63,7 @@ Defaults, per joint [hip, knee]:
   not choose the gains on the realistic leg: the population study of the defaults does
   (issue "Defaults that fault on no patient"; not yet run). (With b0_mode scalar the
   hip/knee coupling the scalar b0 ignores makes |rho'| reach 2e4 / 7e4 on clinical_stride.)
-  Measured in the session of 2026-12-25 on the offline engine; the method is in
+  Measured on 2026-12-25 with the offline engine; the method is in
   docs/controllers.md.
 
 Linear part (for the linear analysis only, ``st.boundary_layer`` phi; it plays no part in

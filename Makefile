@@ -1,4 +1,6 @@
 # Two commands: `make demo` and `make test`. Both set up .venv first.
+# `make test` runs every module's tests but the ones marked `slow` (full matrices, long
+# scenarios), which `make test-slow` runs; .ci/run runs both.
 # `make test-fast` runs the tests that start no ROS process (not marked `ros`), in two
 # pytest-xdist workers, with 100 examples per safety-invariant machine (2000 in make test);
 # a tripwire (tests/tripwire) fails any process of that run that initialises a ROS context and lists it.
@@ -9,7 +11,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: setup demo test test-fast test-stress mutation bench colcon clean
+.PHONY: setup demo test test-fast test-slow test-stress mutation bench colcon clean
 
 setup: $(STAMP)
 
@@ -23,13 +25,16 @@ demo: $(STAMP)
 	$(BIN)/exo paper --out results/paper
 
 test: $(STAMP)
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q -m "not slow"
+
+test-slow: $(STAMP)
+	$(BIN)/python -m pytest -q -m slow
 
 TRIPWIRE := $(abspath $(VENV)/ros-tripwire.log)
 test-fast: $(STAMP)
 	rm -f $(TRIPWIRE)
 	EXO_ROS_TRIPWIRE=$(TRIPWIRE) PYTHONPATH=$(abspath tests/tripwire) EXO_INVARIANT_EXAMPLES=100 \
-	    $(BIN)/python -m pytest -q -m "not ros" -n 2; status=$$?; \
+	    $(BIN)/python -m pytest -q -m "not ros and not slow" -n 2; status=$$?; \
 	if [ -s $(TRIPWIRE) ]; then echo "ROS started in make test-fast:"; cat $(TRIPWIRE); exit 1; fi; \
 	exit $$status
 

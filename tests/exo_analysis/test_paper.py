@@ -49,6 +49,7 @@ def report(tmp_path_factory):
 
 
 @pytest.mark.ros
+@pytest.mark.slow
 def test_the_report_names_the_params_file_its_runs_had(report):
     out, _ = report
     header = (out / "report.md").read_text().splitlines()[2]
@@ -56,6 +57,7 @@ def test_the_report_names_the_params_file_its_runs_had(report):
 
 
 @pytest.mark.ros
+@pytest.mark.slow
 def test_one_progress_line_per_run_and_the_report_path_last(report):
     out, stdout = report
     lines = stdout.strip().splitlines()
@@ -64,6 +66,7 @@ def test_one_progress_line_per_run_and_the_report_path_last(report):
 
 
 @pytest.mark.ros
+@pytest.mark.slow
 def test_every_table_cell_is_the_runs_metrics_json_or_the_papers(report):
     out, _ = report
     text = (out / "report.md").read_text()
@@ -93,6 +96,7 @@ def test_every_table_cell_is_the_runs_metrics_json_or_the_papers(report):
     ("## The stable defaults: the paper's claims", paper.PAPER),
     ("## Our extension", paper.STRIDE)])
 @pytest.mark.ros
+@pytest.mark.slow
 def test_the_numbers_of_the_verdicts_are_the_runs_metrics_json(report, section, scenarios):
     out, _ = report
     text = (out / "report.md").read_text()
@@ -115,6 +119,7 @@ def test_the_numbers_of_the_verdicts_are_the_runs_metrics_json(report, section, 
 
 
 @pytest.mark.ros
+@pytest.mark.slow
 def test_the_largest_errors_are_those_of_the_runs(report):
     out, _ = report
     text = (out / "report.md").read_text()
@@ -129,6 +134,7 @@ def test_the_largest_errors_are_those_of_the_runs(report):
 
 
 @pytest.mark.ros
+@pytest.mark.slow
 def test_every_figure_is_a_png_and_linked_from_the_report(report):
     out, _ = report
     text = (out / "report.md").read_text()
@@ -145,6 +151,7 @@ def test_every_figure_is_a_png_and_linked_from_the_report(report):
 
 
 @pytest.mark.ros
+@pytest.mark.slow
 def test_every_run_left_a_bag_and_metrics_json(report):
     out, _ = report
     for scenario in (s for group in paper.RUN_SETS for s in group.scenarios):
@@ -159,6 +166,7 @@ def _section(text, heading):
 
 
 @pytest.mark.ros
+@pytest.mark.slow
 def test_each_stability_verdict_is_that_of_the_runs_configuration(report):
     out, _ = report
     text = (out / "report.md").read_text()
@@ -180,6 +188,7 @@ def test_each_stability_verdict_is_that_of_the_runs_configuration(report):
 
 
 @pytest.mark.ros
+@pytest.mark.slow
 def test_the_paper_match_pd_adrc_is_reported_unstable_with_its_figure(report):
     out, stdout = report
     text = (out / "report.md").read_text()
@@ -195,6 +204,7 @@ def test_the_paper_match_pd_adrc_is_reported_unstable_with_its_figure(report):
 
 
 @pytest.mark.ros
+@pytest.mark.slow
 def test_the_console_gives_each_configurations_verdicts(report):
     _, stdout = report
     claims = paper.load_paper_tables()["claims"]
@@ -205,6 +215,7 @@ def test_the_console_gives_each_configurations_verdicts(report):
 
 
 @pytest.mark.ros
+@pytest.mark.slow
 def test_the_report_regenerates_from_the_bags_alone(report):
     out, _ = report
     before = (out / "report.md").read_text().split("\n", 3)[3]  # past the timestamp line
@@ -215,6 +226,7 @@ def test_the_report_regenerates_from_the_bags_alone(report):
 
 
 @pytest.mark.ros
+@pytest.mark.slow
 def test_exo_plot_draws_the_figures_of_one_bag_beside_it(report):
     out, _ = report
     bag = out / "bags" / "paper_hip_disturbance_sm_adrc"
@@ -241,6 +253,7 @@ def test_a_combination_that_would_mislead_is_refused_in_one_line(args, named):
 
 
 @pytest.mark.ros
+@pytest.mark.slow
 def test_the_report_decides_the_range_of_motion_from_the_limits(report):
     out, _ = report
     limits = load_scenario("paper_nominal").trajectory.limits
@@ -350,6 +363,7 @@ def test_our_identity_deviation_is_computed_from_our_indices():
 
 
 @pytest.mark.ros
+@pytest.mark.slow
 def test_the_report_has_the_population_section_and_its_figure(report):
     out, _ = report
     text = (out / "report.md").read_text()

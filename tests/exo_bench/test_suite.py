@@ -43,6 +43,7 @@ def _spread(section):
 
 
 @pytest.mark.ros
+@pytest.mark.slow
 def test_quick_bench_writes_the_documented_json(tmp_path):
     out = tmp_path / "bench.json"
     result = subprocess.run([sys.executable, "-m", "exo_cli", "bench", "--quick", "--out",

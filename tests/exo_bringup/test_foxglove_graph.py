@@ -100,6 +100,7 @@ def _reported(view, ports):
 
 
 @pytest.mark.ros
+@pytest.mark.slow
 def test_bad_clients_leave_the_run_as_it_is_without_them(tmp_path, monkeypatch):
     """Recorded too: the live view then takes the graph's topics from the recorder's
     subscriptions."""

@@ -45,8 +45,17 @@ def recorded(tmp_path_factory):
     return run_graph(request), out / "bag"
 
 
-@pytest.mark.parametrize("scenario, law", [(scenario, law) for law in LAWS for scenario in PAPER]
-                         + [("paper_nominal", law) for law in NEW_LAWS])
+def _matrix(cases, kept):
+    """The cases, those not in ``kept`` marked slow (make test-slow runs the full matrix)."""
+    return [case if case in kept else pytest.param(*case, marks=pytest.mark.slow)
+            for case in cases]
+
+
+@pytest.mark.parametrize("scenario, law", _matrix(
+    [(scenario, law) for law in LAWS for scenario in PAPER]
+    + [("paper_nominal", law) for law in NEW_LAWS],
+    kept={("paper_nominal", "sm_adrc"), ("paper_nominal", "pd_adrc"),
+          ("paper_knee_disturbance", "pd_adrc")}))
 def test_lockstep_run_equals_the_offline_engine(scenario, law, tmp_path, recorded):
     if (scenario, law) == ("paper_nominal", "sm_adrc"):
         document = recorded[0]  # the recorded run: recording must not change a number
@@ -73,8 +82,10 @@ def test_a_run_whose_torque_limits_bind_counts_them_as_offline_does(tmp_path):
     _close(document["joints"], offline.joints)
 
 
-@pytest.mark.parametrize("name, law", [("clinical_realistic", law) for law in LAWS]
-                         + [("clinical_uncertain", law) for law in LAWS + NEW_LAWS])
+@pytest.mark.parametrize("name, law", _matrix(
+    [("clinical_realistic", law) for law in LAWS]
+    + [("clinical_uncertain", law) for law in LAWS + NEW_LAWS],
+    kept={("clinical_realistic", "pd_adrc"), ("clinical_uncertain", "st_adrc")}))
 def test_a_lockstep_run_on_the_realistic_leg_equals_the_offline_engine(name, law, tmp_path):
     """clinical_realistic (a 1-sample delay, torque lag, rate and torque limits, friction,
     noisy 14-bit encoders, seeded) and clinical_uncertain (with it, a mismatched nominal
@@ -503,8 +514,10 @@ def test_bad_messages_published_into_a_running_graph_are_refused_counted_and_nev
 @pytest.mark.parametrize("extra, critical_path", [
     (("--mode", "realtime"), (os.SCHED_FIFO, 50)),    # the default where permitted
     (("--mode", "lockstep"), (os.SCHED_OTHER, 0)),    # lockstep: only when asked for
-    (("--mode", "realtime", "--rt-priority", "10"), (os.SCHED_FIFO, 10)),
-    (("--mode", "realtime", "--rt-priority", "0"), (os.SCHED_OTHER, 0)),  # normal asked for
+    pytest.param(("--mode", "realtime", "--rt-priority", "10"), (os.SCHED_FIFO, 10),
+                 marks=pytest.mark.slow),
+    pytest.param(("--mode", "realtime", "--rt-priority", "0"), (os.SCHED_OTHER, 0),
+                 marks=pytest.mark.slow),  # normal asked for
 ])
 def test_the_plant_and_the_controller_run_under_their_rt_priority(tmp_path, extra,
                                                                   critical_path):

@@ -144,6 +144,7 @@ def _intruder_env(domain: int, peer: str) -> dict:
 
 
 @pytest.mark.ros
+@pytest.mark.slow
 def test_an_intruder_on_another_host_gets_nothing_and_one_on_this_host_sees_the_run(
         remote_host, tmp_path):
     namespace, host_address = remote_host

@@ -296,6 +296,7 @@ def _sigint_as_in_a_terminal():
     signal.signal(signal.SIGINT, signal.SIG_DFL)
 
 
+@pytest.mark.slow
 def test_a_sweep_stopped_by_a_signal_keeps_its_chunks_and_resumes(short, tmp_path):
     slow = tmp_path / "two_seconds.yaml"  # chunks long enough to signal between them
     slow.write_text("exo_trajectory:\n  ros__parameters:\n    duration: 2.0\n")
@@ -349,6 +350,7 @@ def test_resume_refuses_another_sweep_naming_what_differs(swept, short, capsys):
     assert (out / RUNS_FILE).read_bytes() == before
 
 
+@pytest.mark.slow
 def test_resuming_a_finished_sweep_runs_nothing_and_writes_the_same(swept, short, tmp_path):
     out, _ = swept
     before = (out / RUNS_FILE).read_bytes()
@@ -358,6 +360,7 @@ def test_resuming_a_finished_sweep_runs_nothing_and_writes_the_same(swept, short
     assert (out / RUNS_FILE).read_bytes() == before
 
 
+@pytest.mark.slow
 def test_dask_with_two_workers_gives_the_local_runs(short, tmp_path):
     sweep = _sweep(short, chunk_size=2)  # 12 chunks for 2 workers
     local = run_sweep(sweep, tmp_path / "local", LocalEngine())
@@ -382,6 +385,7 @@ def _free_port() -> int:
         return probe.getsockname()[1]
 
 
+@pytest.mark.slow
 def test_an_unreachable_scheduler_is_one_line_within_the_timeout(tmp_path, capsys):
     address = f"tcp://127.0.0.1:{_free_port()}"
     start = time.monotonic()
@@ -396,6 +400,7 @@ def test_an_unreachable_scheduler_is_one_line_within_the_timeout(tmp_path, capsy
     assert not (tmp_path / "out").exists()
 
 
+@pytest.mark.slow
 def test_a_listener_that_never_answers_is_one_line_within_the_timeout():
     # accepts TCP connections (the kernel's backlog) but never speaks: Dask's handshake
     # alone would wait for ever

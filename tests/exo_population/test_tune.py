@@ -63,6 +63,7 @@ def first(tmp_path_factory, short):
     return out
 
 
+@pytest.mark.slow
 def test_a_study_is_reproducible_from_its_seed(first, short, tmp_path):
     again = study(tmp_path / "again", short)
     assert again.returncode == 0, again.stderr
@@ -91,6 +92,7 @@ def test_best_yaml_runs_through_exo_offline_with_the_trials_numbers(first, short
                 float(chosen[0][f"nominal_{joint}_{index}"]), rel=1e-9)
 
 
+@pytest.mark.slow
 def test_resuming_gives_the_trials_of_one_run(first, short, tmp_path):
     out = tmp_path / "resumed"
     assert study(out, short, 2).returncode == 0
@@ -102,6 +104,7 @@ def test_resuming_gives_the_trials_of_one_run(first, short, tmp_path):
     assert (out / "trials.csv").read_text() == (first / "trials.csv").read_text()
 
 
+@pytest.mark.slow
 def test_parallel_trials_on_dask_equal_local(first, short, tmp_path):
     done = study(tmp_path / "dask", short, 4, "--engine", "dask", "--workers", "2")
     assert done.returncode == 0, done.stderr
@@ -290,6 +293,7 @@ def test_a_study_stored_in_the_earlier_format_is_refused(short, tmp_path):
         tune.open_study(settings, log=lambda line: None)
 
 
+@pytest.mark.slow
 def test_resuming_after_an_enqueued_trial_never_asked(first, short, tmp_path):
     """The process died between enqueue_trial and ask(): a WAITING trial is left, which
     optuna refuses to tell; opening the study again fails it, and the finished trials are

@@ -59,15 +59,23 @@ def assert_rows_equal(batch, legs, scenario, law):
                 assert got == pytest.approx(want, rel=1e-9, abs=1e-300), (law, i, name)
 
 
-@pytest.mark.parametrize("name", list_scenarios())
-@pytest.mark.parametrize("law", CONTROLLER_TYPES)
+# every law on the realistic leg with a mismatched model in make test; the full matrix of
+# scenarios and laws in make test-slow
+KEPT_SCENARIOS = ("clinical_uncertain",)
+
+
+@pytest.mark.parametrize("name, law", [
+    (name, law) if name in KEPT_SCENARIOS else pytest.param(name, law, marks=pytest.mark.slow)
+    for name in list_scenarios() for law in CONTROLLER_TYPES])
 def test_a_batch_of_five_legs_equals_five_offline_runs(name, law):
     scenario = load_scenario(name, DURATION)
     legs = random_legs(5, seed=zlib.crc32(f"{name} {law}".encode()))
     assert_rows_equal(run_batch(scenario, legs, law), legs, scenario, law)
 
 
-@pytest.mark.parametrize("law", CONTROLLER_TYPES)
+@pytest.mark.parametrize("law", [law if law == "pd_adrc" else
+                                 pytest.param(law, marks=pytest.mark.slow)
+                                 for law in CONTROLLER_TYPES])
 def test_a_batch_of_one_leg_equals_its_offline_run(law):
     scenario = load_scenario("clinical_uncertain", DURATION)
     (leg,) = random_legs(1, seed=7)

@@ -38,7 +38,7 @@ test-fast: $(STAMP)
 	if [ -s $(TRIPWIRE) ]; then echo "ROS started in make test-fast:"; cat $(TRIPWIRE); exit 1; fi; \
 	exit $$status
 
-# The whole suite on a fresh clone of HEAD with two CPU-bound processes beside it (which it
+# `make test` on a fresh clone of HEAD with two CPU-bound processes beside it (which it
 # starts and stops), RUNS runs in a row (default 3), stopping at the first failure.
 RUNS ?= 3
 test-stress:

@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# `make test-stress`: the whole suite (`make test`) on a fresh clone of HEAD, with two
+# `make test-stress`: `make test` on a fresh clone of HEAD, with two
 # CPU-bound processes beside it that this script starts and stops itself, RUNS times in a
 # row (default 3); it stops at the first run that fails. Uncommitted changes are not in the
 # clone. The clone and its venv live in a temporary directory removed on the way out.

@@ -60,8 +60,8 @@ Defaults, per joint [hip, knee]:
   and with an ideal encoder the friction reversals still give 250 / 1100; s does not slide
   there (|s| 0.04 / 0.07 rad/s rms, against 4e-5 / 1e-4 on clinical_stride), and gains at
   Levant's values for the ideal encoder saturate the drives. The condition therefore does
-  not choose the gains on the realistic leg: the population study of the defaults does
-  (issue "Defaults that fault on no patient"; not yet run). (With b0_mode scalar the
+  not choose the gains on the realistic leg: a study of the defaults across the population
+  does, and has not been run yet. (With b0_mode scalar the
   hip/knee coupling the scalar b0 ignores makes |rho'| reach 2e4 / 7e4 on clinical_stride.)
   Measured on 2026-12-25 with the offline engine; the method is in
   docs/controllers.md.

@@ -1,7 +1,8 @@
 # Two commands: `make demo` and `make test`. Both set up .venv first.
 # `make test` runs every module's tests but the ones marked `slow` (full matrices, long
 # scenarios), which `make test-slow` runs; .ci/run runs both.
-# `make test-fast` runs the tests that start no ROS process (not marked `ros`), in two
+# `make test-fast` runs the tests that start no ROS process and run no whole command, study
+# or install end to end (not marked `ros`, `slow` or `e2e`), in two
 # pytest-xdist workers, with 100 examples per safety-invariant machine (2000 in make test);
 # a tripwire (tests/tripwire) fails any process of that run that initialises a ROS context and lists it.
 # `make colcon` builds the project as the ROS 2 package exo_adrc with colcon (from PyPI) in
@@ -34,7 +35,7 @@ TRIPWIRE := $(abspath $(VENV)/ros-tripwire.log)
 test-fast: $(STAMP)
 	rm -f $(TRIPWIRE)
 	EXO_ROS_TRIPWIRE=$(TRIPWIRE) PYTHONPATH=$(abspath tests/tripwire) EXO_INVARIANT_EXAMPLES=100 \
-	    $(BIN)/python -m pytest -q -m "not ros and not slow" -n 2; status=$$?; \
+	    $(BIN)/python -m pytest -q -m "not ros and not slow and not e2e" -n 2; status=$$?; \
 	if [ -s $(TRIPWIRE) ]; then echo "ROS started in make test-fast:"; cat $(TRIPWIRE); exit 1; fi; \
 	exit $$status
 

@@ -16,6 +16,8 @@ import pytest
 from exo_sim.offline import run_offline
 from exo_sim.scenario import list_scenarios, load_scenario
 
+pytestmark = pytest.mark.e2e  # each test installs the wheel into a fresh venv
+
 CHECKOUT = Path(__file__).resolve().parents[1]
 OURS = Path(sysconfig.get_paths()["purelib"])  # this venv's site-packages
 

@@ -14,6 +14,7 @@ def rows():
     return compare.compare(("clinical_stride",), ("pd_adrc", "sm_adrc"))
 
 
+@pytest.mark.e2e
 def test_each_row_holds_the_engine_s_indices_and_the_stability_verdict(rows):
     pd = rows[0]
     engine = run_offline(load_scenario("clinical_stride"), "pd_adrc")

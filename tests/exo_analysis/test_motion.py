@@ -180,6 +180,7 @@ def test_a_recorded_run_is_drawn_with_the_links_its_bag_recorded(tmp_path, monke
     assert math.hypot(foot_x - knee_x, foot_z - knee_z) == pytest.approx(0.35)
 
 
+@pytest.mark.e2e
 def test_exo_plot_writes_the_strip_and_the_gif_beside_the_figures(tmp_path):
     bag = _write_bag(tmp_path / "bag", samples=600)  # 0.6 s: poses at 0, 0.25, 0.5 s
     result = exo("plot", str(bag))

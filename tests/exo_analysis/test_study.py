@@ -82,6 +82,7 @@ def two_combinations(tmp_path_factory):
     return outcomes, text, folder
 
 
+@pytest.mark.e2e
 def test_the_document_marks_the_printed_cells_the_default_matches(two_combinations):
     outcomes, text, _ = two_combinations
     default = study.paper_match_choice()
@@ -98,6 +99,7 @@ def test_the_document_marks_the_printed_cells_the_default_matches(two_combinatio
                         (key, law, joint, index, cell)
 
 
+@pytest.mark.e2e
 def test_a_params_file_is_layered_on_every_run_of_the_study_and_named(tmp_path):
     params = tmp_path / "gains.yaml"
     params.write_text("exo_controller:\n  ros__parameters:\n    pd: {kp: [400.0, 900.0]}\n")

@@ -176,6 +176,7 @@ def test_a_failed_sched_fifo_run_fails_the_bench_instead_of_counting_as_refused(
         bench.bench_graph(bench.QUICK, pingpong, DEFAULT_RT_PRIORITY, lambda line: None, tmp_path)
 
 
+@pytest.mark.e2e
 def test_a_hung_measurement_is_recorded_and_ended_with_the_processes_it_started(tmp_path):
     pid_file = tmp_path / "child.pid"
     hangs = ("import pathlib, subprocess, sys, time\n"

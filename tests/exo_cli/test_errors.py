@@ -110,6 +110,7 @@ def test_argparse_errors_exit_2():
      "json.JSONDecodeError('Expecting value', 'not json', 0)"),
     ("run", "exo_bringup.orchestrator.run_graph", "ValueError('a bug')"),
 ])
+@pytest.mark.e2e
 def test_an_unexpected_error_keeps_its_traceback_and_exits_1(tmp_path, command, target,
                                                              error):
     """A bug (here raised where the run would be) is not a usage error, even when it is a

@@ -16,6 +16,7 @@ def found():
     return comparison.compare(laws=("pd_adrc", "st_adrc"), size=4, seed=5, duration=DURATION)
 
 
+@pytest.mark.e2e
 def test_the_paper_gains_are_compared_for_the_papers_laws_only(found):
     assert "paper" in found["laws"]["pd_adrc"] and "paper" not in found["laws"]["st_adrc"]
     assert all("defaults" in sets for sets in found["laws"].values())

@@ -85,6 +85,7 @@ def swept(tmp_path_factory, short):
     return out, done
 
 
+@pytest.mark.e2e
 def test_runs_parquet_holds_the_batch_engines_runs_patient_by_patient(swept, short):
     out, done = swept
     table = pq.read_table(out / RUNS_FILE)
@@ -177,6 +178,7 @@ def test_every_patient_of_a_small_population_has_its_parameter_file(swept, short
     assert scenario.parameters["exo_controller"]["nominal_model.I2"] == patient.leg.nominal.I2
 
 
+@pytest.mark.e2e
 def test_a_large_population_has_only_its_worst_patients_files(short, tmp_path, monkeypatch):
     # the rule with its thresholds made small: more patients than ALL_PATIENTS_UP_TO, so
     # only the WORST_PATIENTS worst get a file
@@ -223,6 +225,7 @@ class _Interrupt:
             raise KeyboardInterrupt
 
 
+@pytest.mark.e2e
 def test_a_resumed_sweep_equals_an_uninterrupted_one(short, tmp_path):
     sweep = _sweep(short, size=8, scenarios=("paper_nominal",), chunk_size=2)
     whole = run_sweep(sweep, tmp_path / "whole", LocalEngine())
@@ -248,6 +251,7 @@ def test_a_resumed_sweep_equals_an_uninterrupted_one(short, tmp_path):
         p.name for p in (tmp_path / "whole" / "chunks").iterdir())  # no partial file left
 
 
+@pytest.mark.e2e
 def test_a_chunk_file_of_another_row_count_is_run_again(short, tmp_path):
     sweep = _sweep(short, size=8, scenarios=("paper_nominal",), chunk_size=2)
     whole = run_sweep(sweep, tmp_path / "whole", LocalEngine())

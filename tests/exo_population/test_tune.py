@@ -78,6 +78,7 @@ def test_a_study_is_reproducible_from_its_seed(first, short, tmp_path):
         rows[0]["param.wc_hip"]
 
 
+@pytest.mark.e2e
 def test_best_yaml_runs_through_exo_offline_with_the_trials_numbers(first, short, tmp_path):
     chosen = [row for row in table(first / "pareto.csv") if row["chosen"] == "True"]
     assert len(chosen) == 1
@@ -145,6 +146,7 @@ def test_a_stored_study_with_other_settings_is_refused(first, short):
     assert (first / "trials.csv").read_text() == before
 
 
+@pytest.mark.e2e
 def test_an_infeasible_trial_keeps_its_reason(short, tmp_path):
     weak = tmp_path / "weak.yaml"
     weak.write_text("exo_controller:\n  ros__parameters:\n    torque_limit: [2.0, 2.0]\n",
@@ -258,6 +260,7 @@ def test_a_diverged_patient_is_inf_in_every_objective_and_constraint(tmp_path):
     assert "a diverged patient counts as at it throughout" in scoring.reasons(evaluation)[0]
 
 
+@pytest.mark.e2e
 def test_a_study_whose_patients_diverge_completes_and_resumes(tmp_path):
     """With b0 a thirtieth of the leg's every patient diverges, whatever the gains: the
     trials are infeasible, never failed, and the resumed study's TPE (from the third
@@ -282,6 +285,7 @@ def test_a_study_whose_patients_diverge_completes_and_resumes(tmp_path):
             assert row[name] == "inf"
 
 
+@pytest.mark.e2e
 def test_a_study_stored_in_the_earlier_format_is_refused(short, tmp_path):
     """Format 1 scored a diverged patient's time at the limit NaN (or a neighbour's) and
     kept PID's Tt: its trials are not this exo-adrc's."""

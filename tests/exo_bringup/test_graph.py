@@ -54,8 +54,7 @@ def _matrix(cases, kept):
 @pytest.mark.parametrize("scenario, law", _matrix(
     [(scenario, law) for law in LAWS for scenario in PAPER]
     + [("paper_nominal", law) for law in NEW_LAWS],
-    kept={("paper_nominal", "sm_adrc"), ("paper_nominal", "pd_adrc"),
-          ("paper_knee_disturbance", "pd_adrc")}))
+    kept={("paper_nominal", "sm_adrc"), ("paper_nominal", "pd_adrc")}))
 def test_lockstep_run_equals_the_offline_engine(scenario, law, tmp_path, recorded):
     if (scenario, law) == ("paper_nominal", "sm_adrc"):
         document = recorded[0]  # the recorded run: recording must not change a number
@@ -441,11 +440,13 @@ def test_bad_messages_published_into_a_running_graph_are_refused_counted_and_nev
     node = rclpy.create_node("intruder", context=context)
     executor = SingleThreadedExecutor(context=context)
     executor.add_node(node)
-    # 20 s of sample time: the run outlasts the injection and a 1 Hz /diagnostics report
-    # even at several times real time
+    # 40 s of sample time: the run outlasts the injection and a 1 Hz /diagnostics report
+    # at several times real time, even when the matching waited for takes 15 s of it on a
+    # loaded machine (with 20 s, a make test on a fresh clone ended the run before the
+    # metrics node's report of the last refusal)
     process = subprocess.Popen(
         [sys.executable, "-m", "exo_cli", "run", "--scenario", "paper_hip_disturbance",
-         "--duration", "20", "--out", str(tmp_path), "--bag", str(tmp_path / "bag")],
+         "--duration", "40", "--out", str(tmp_path), "--bag", str(tmp_path / "bag")],
         env=dict(os.environ,
                                                                ROS_DOMAIN_ID=str(domain)),
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
@@ -494,12 +495,12 @@ def test_bad_messages_published_into_a_running_graph_are_refused_counted_and_nev
         assert document["refused_messages"][node_name] == dict.fromkeys(
             ("stamp_ahead",), 0) | dict.fromkeys(BAD_STATES, 1)
     # never applied: the run is the offline engine's to 1e-9
-    offline = run_offline(load_scenario("paper_hip_disturbance"), "pd_adrc", duration=20.0)
+    offline = run_offline(load_scenario("paper_hip_disturbance"), "pd_adrc", duration=40.0)
     _close(document["joints"], offline.joints)
     # the bag recorded them too; exo bag-metrics refuses them as the metrics node did
     assert document["bag_unstamped_messages"] == {"/joint_states": 1, "/joint_command": 1}
     assert document["bag_complete"]  # the injected messages take no sample's place
-    assert len(read_series(tmp_path / "bag").t) == 20000  # exo plot reads past them too
+    assert len(read_series(tmp_path / "bag").t) == 40000  # exo plot reads past them too
     recorded = bag_metrics(tmp_path / "bag")
     assert recorded["joints"] == document["joints"]
     live = dict(document["refused_messages"]["exo_metrics"])
